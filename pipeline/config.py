@@ -1,0 +1,103 @@
+"""One typed configuration object, loaded from ``params.yaml`` with CLI overrides.
+
+Every stage reads its parameters from here (STYLE: a config value lives only in params.yaml).
+Relative paths in params.yaml are resolved against the directory that holds params.yaml, so a
+stage behaves the same whatever the working directory (and under ``dvc exp run --temp``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+
+class ConfigError(ValueError):
+    """params.yaml (or an override) is missing, malformed, or has a value of the wrong type."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class PathsConfig(_Section):
+    """Where each stage reads and writes. Relative to params.yaml's directory."""
+
+    synth: Path = Path("data/synth")
+    logs: Path = Path("data/synth/logs")
+    maps: Path = Path("data/synth/maps")
+    predicates: Path = Path("data/predicates")
+    models: Path = Path("models")
+    metrics: Path = Path("metrics")
+    reports: Path = Path("reports")
+    mlflow_db: Path = Path("mlflow.db")
+
+
+class SynthConfig(_Section):
+    """The synthetic nuPlan-format data set (`flora synth`)."""
+
+    logs: int = Field(12, ge=1, description="number of logs to write")
+    seed: int = 0
+    duration_s: float = Field(120.0, gt=10.0, description="length of each log")
+    locations: list[str] = ["us-nv-las-vegas-strip", "us-pa-pittsburgh-hazelwood"]
+    scale: float = Field(1.0, gt=0.0, description="multiplies the number of logs (benchmarks)")
+    workers: int = Field(2, ge=1)
+
+
+class FloraConfig(_Section):
+    """The whole pipeline's configuration (params.yaml)."""
+
+    paths: PathsConfig = PathsConfig()
+    synth: SynthConfig = SynthConfig()
+    root: Path = Field(Path("."), exclude=True, description="directory of params.yaml")
+
+    def path(self, name: str) -> Path:
+        """Absolute path of ``paths.<name>``."""
+        p = getattr(self.paths, name)
+        return p if p.is_absolute() else (self.root / p).resolve()
+
+
+def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    keys = dotted.split(".")
+    node = data
+    for key in keys[:-1]:
+        node = node.setdefault(key, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"override {dotted!r}: {key!r} is not a section")
+    node[keys[-1]] = value
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"training.alpha=1e-6"`` → ``("training.alpha", 1e-06)`` (value parsed as YAML)."""
+    if "=" not in text:
+        raise ConfigError(f"override {text!r}: expected KEY=VALUE, e.g. synth.logs=4")
+    key, raw = text.split("=", 1)
+    return key.strip(), yaml.safe_load(raw)
+
+
+def load_config(
+    params: Path | str | None = None, overrides: list[str] | dict[str, Any] | None = None
+) -> FloraConfig:
+    """Load params.yaml (default: $FLORA_PARAMS or ./params.yaml) and apply dotted overrides."""
+    path = Path(params or os.environ.get("FLORA_PARAMS", "params.yaml")).resolve()
+    if path.exists():
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: expected a mapping at the top level")
+    elif params is not None:
+        raise ConfigError(f"{path}: params file not found")
+    else:
+        data = {}
+    items = overrides.items() if isinstance(overrides, dict) else map(parse_override, overrides or [])
+    for key, value in items:
+        _set_dotted(data, key, value)
+    try:
+        return FloraConfig(**data, root=path.parent)
+    except ValidationError as exc:
+        raise ConfigError(f"{path}: {exc}") from exc
