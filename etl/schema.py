@@ -193,12 +193,28 @@ def create_statements() -> list[str]:
 
 @dataclass(frozen=True)
 class MapLayer:
-    """One GeoPackage layer: geometry type (None for attribute tables) and key columns."""
+    """One GeoPackage layer: geometry type (None for attribute tables) and key columns.
+
+    ``fid`` is the GeoPackage feature id (``INTEGER PRIMARY KEY``); the devkit reads it with
+    ``fid_as_index=True`` and exposes it as ``str(fid)``. Other ``*_fid`` columns are INTEGER
+    references (the devkit compares them with ``astype(int)``), ``traffic_light_stop_line_fids``
+    is TEXT: comma-separated stop-polygon fids, ``""`` when the connector has no light.
+    Columns in ``optional`` are written by our generator but not read by the devkit; a reader
+    must not require them (absent → null). See docs/nuplan_map_schema.md.
+    """
 
     name: str
-    geometry: str | None
+    geometry: str | None  # "Polygon" (Multi* accepted), "LineString" (Multi* accepted) or None
     columns: dict[str, str]  # column → numpy/arrow dtype name ("int64", "float64", "str")
+    optional: tuple[str, ...] = ()
 
+    @property
+    def required_columns(self) -> tuple[str, ...]:
+        """Key columns a map must have (the ones nuplan-devkit reads)."""
+        return tuple(c for c in self.columns if c not in self.optional)
+
+
+_CREATOR = ("creator_id",)
 
 MAP_LAYERS: dict[str, MapLayer] = {
     layer.name: layer
@@ -207,42 +223,62 @@ MAP_LAYERS: dict[str, MapLayer] = {
             "fid": "int64", "lane_fid": "int64", "lane_group_fid": "int64", "lane_index": "int64",
             "speed_limit_mps": "float64", "left_boundary_fid": "int64",
             "right_boundary_fid": "int64", "from_edge_fid": "int64", "to_edge_fid": "int64",
-            "creator_id": "str", "width": "float64"}),
+            "creator_id": "str", "width": "float64"},
+            optional=("from_edge_fid", "to_edge_fid", "creator_id", "width")),
         MapLayer("lane_groups_polygons", "Polygon", {
             "fid": "int64", "from_edge_fid": "int64", "to_edge_fid": "int64",
-            "left_boundary_fid": "int64", "right_boundary_fid": "int64"}),
+            "left_boundary_fid": "int64", "right_boundary_fid": "int64"},
+            optional=("from_edge_fid", "to_edge_fid", "left_boundary_fid", "right_boundary_fid")),
         MapLayer("lane_connectors", "LineString", {
             "fid": "int64", "exit_lane_fid": "int64", "entry_lane_fid": "int64",
             "exit_lane_group_fid": "int64", "entry_lane_group_fid": "int64",
             "lane_group_connector_fid": "int64", "speed_limit_mps": "float64",
-            "traffic_light_stop_line_fids": "str", "turn_type_fid": "int64"}),
+            "traffic_light_stop_line_fids": "str", "turn_type_fid": "int64"},
+            optional=("exit_lane_group_fid", "entry_lane_group_fid", "turn_type_fid")),
         MapLayer("lane_group_connectors", "Polygon", {
             "fid": "int64", "from_lane_group_fid": "int64", "to_lane_group_fid": "int64",
             "intersection_fid": "int64"}),
         MapLayer("baseline_paths", "LineString", {
             "fid": "int64", "lane_fid": "int64", "lane_connector_fid": "int64",
-            "path_type_fid": "int64"}),
-        MapLayer("boundaries", "LineString", {"fid": "int64", "boundary_type_fid": "int64"}),
-        MapLayer("intersections", "Polygon", {"fid": "int64", "intersection_type_fid": "int64"}),
+            "path_type_fid": "int64"},
+            optional=("path_type_fid",)),
+        MapLayer("boundaries", "LineString", {"fid": "int64", "boundary_type_fid": "int64"},
+                 optional=("boundary_type_fid",)),
+        # The devkit does not read intersection_type_fid ("GPKG does not support intersection
+        # types yet": every NuPlanIntersection is IntersectionType.DEFAULT); our maps fill it.
+        MapLayer("intersections", "Polygon", {"fid": "int64", "intersection_type_fid": "int64"},
+                 optional=("intersection_type_fid",)),
+        # lane_fid: our generator's link from a stop line to the lane it ends (not a devkit column).
         MapLayer("stop_polygons", "Polygon", {
-            "fid": "int64", "stop_polygon_type_fid": "int64", "lane_fid": "int64"}),
-        MapLayer("crosswalks", "Polygon", {"fid": "int64", "creator_id": "str"}),
-        MapLayer("walkways", "Polygon", {"fid": "int64", "creator_id": "str"}),
-        MapLayer("carpark_areas", "Polygon", {"fid": "int64", "creator_id": "str"}),
-        MapLayer("generic_drivable_areas", "Polygon", {"fid": "int64", "creator_id": "str"}),
-        MapLayer("road_segments", "Polygon", {"fid": "int64", "creator_id": "str"}),
+            "fid": "int64", "stop_polygon_type_fid": "int64", "lane_fid": "int64"},
+            optional=("lane_fid",)),
+        MapLayer("crosswalks", "Polygon", {"fid": "int64", "creator_id": "str"}, optional=_CREATOR),
+        MapLayer("walkways", "Polygon", {"fid": "int64", "creator_id": "str"}, optional=_CREATOR),
+        MapLayer("carpark_areas", "Polygon", {"fid": "int64", "creator_id": "str"},
+                 optional=_CREATOR),
+        MapLayer("generic_drivable_areas", "Polygon", {"fid": "int64", "creator_id": "str"},
+                 optional=_CREATOR),
+        MapLayer("road_segments", "Polygon", {"fid": "int64", "creator_id": "str"},
+                 optional=_CREATOR),
         MapLayer("gen_lane_connectors_scaled_width_polygons", "Polygon", {
-            "fid": "int64", "lane_connector_fid": "int64"}),
+            "fid": "int64", "lane_connector_fid": "int64", "left_boundary_fid": "int64",
+            "right_boundary_fid": "int64"},
+            optional=("left_boundary_fid", "right_boundary_fid")),
+        # Attribute table; the row with key "projectedCoordSystem" names the metre CRS.
         MapLayer("meta", None, {"key": "str", "value": "str"}),
     ]
 }
 
+#: Key of the `meta` row whose value is the projected (metre) CRS, e.g. "EPSG:32611".
+PROJECTED_CRS_KEY = "projectedCoordSystem"
+
 #: Layers whose union is the drivable area (DESIGN §2).
 DRIVABLE_LAYERS = ("road_segments", "intersections", "generic_drivable_areas", "carpark_areas")
 
-# Enumerations used by the devkit (values of the *_type_fid columns).
+# Enumerations used by the devkit (nuplan/common/maps/maps_datatypes.py), values of the
+# *_type_fid columns: StopLineType, IntersectionType, LaneConnectorType.
 STOP_POLYGON_TYPES = {"PED_CROSSING": 0, "STOP_SIGN": 1, "TRAFFIC_LIGHT": 2, "TURN_STOP": 3,
                       "YIELD": 4, "UNKNOWN": 5}
 INTERSECTION_TYPES = {"DEFAULT": 0, "TRAFFIC_LIGHT": 1, "STOP_SIGN": 2, "LANE_BRANCH": 3,
                       "LANE_MERGE": 4, "PASS_THROUGH": 5}
-TURN_TYPES = {"STRAIGHT": 0, "LEFT": 1, "RIGHT": 2, "UTURN": 3}
+TURN_TYPES = {"STRAIGHT": 0, "LEFT": 1, "RIGHT": 2, "UTURN": 3, "UNKNOWN": 4}
