@@ -47,11 +47,46 @@ class SynthConfig(_Section):
     workers: int = Field(2, ge=1)
 
 
+class ScenarioRule(_Section):
+    type: str
+    contains: list[str]
+
+
+class ScenariosConfig(_Section):
+    """nuPlan scenario tags → the 9 scenario types (versioned table, DESIGN §3)."""
+
+    mapping_version: int = 1
+    types: list[str] = [
+        "change_lane",
+        "following",
+        "near_static",
+        "near_vru",
+        "turn",
+        "stopping",
+        "starting",
+        "stationary",
+        "traversing",
+    ]
+    rules: list[ScenarioRule] = []
+    explicit: dict[str, list[str]] = {}
+
+    def type_of(self, tag: str) -> str | None:
+        """Scenario type of a nuPlan tag, or None when the table does not map it."""
+        for rule in self.rules:
+            if any(sub in tag for sub in rule.contains):
+                return rule.type
+        for type_, tags in self.explicit.items():
+            if tag in tags:
+                return type_
+        return None
+
+
 class FloraConfig(_Section):
     """The whole pipeline's configuration (params.yaml)."""
 
     paths: PathsConfig = PathsConfig()
     synth: SynthConfig = SynthConfig()
+    scenarios: ScenariosConfig = ScenariosConfig()
     root: Path = Field(Path("."), exclude=True, description="directory of params.yaml")
 
     def path(self, name: str) -> Path:
@@ -94,7 +129,9 @@ def load_config(
         raise ConfigError(f"{path}: params file not found")
     else:
         data = {}
-    items = overrides.items() if isinstance(overrides, dict) else map(parse_override, overrides or [])
+    items = (
+        overrides.items() if isinstance(overrides, dict) else map(parse_override, overrides or [])
+    )
     for key, value in items:
         _set_dotted(data, key, value)
     try:
