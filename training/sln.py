@@ -1,0 +1,236 @@
+"""Scoring Logic Network (SLN): a differentiable temporal-logic formula over predicates.
+
+Read top to bottom against DESIGN §5 / the FLoRA paper:
+
+    predicates  P_θ(signals)             [M, B, T, P]   values in [-1, 1], θ per member
+    temporal    L× {G, F, identity}      [M, B, T, P]   sequence to sequence; last layer: t = 0
+    proposition ¬?a ∧/∨ ¬?b over pairs   [M, B, C]      C = P(P-1)/2 clusters
+    aggregation ∧/∨ of neighbours        [M, B]         left-fold chain (paper) or balanced tree
+    ensemble    ∧/∨ over members         [B]            one more aggregation over the M members
+
+Soft semantics: ∧ / G = soft-min, ∨ / F = soft-max, ¬x = −x. Soft min/max are
+softmax-weighted averages (`min ≈ Σ x·softmax(−h·x)`), so values stay inside [min, max] ⊂
+[−1, 1]; ``hard=True`` gives exact min/max (the crisp semantics of the extracted rules).
+Gates are softmax selections over learnable logits; negations are ``tanh(w)·x``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+
+# ------------------------------------------------------------------------------ soft operators
+
+
+def soft_min(x: Tensor, dim: int, h: float, hard: bool = False) -> Tensor:
+    """Σ x·softmax(−h·x) along ``dim`` (exact min when ``hard``)."""
+    if hard:
+        return x.amin(dim)
+    return (x * torch.softmax(-h * x, dim=dim)).sum(dim)
+
+
+def soft_max(x: Tensor, dim: int, h: float, hard: bool = False) -> Tensor:
+    """Σ x·softmax(h·x) along ``dim`` (exact max when ``hard``)."""
+    return -soft_min(-x, dim, h, hard)
+
+
+def soft_min2(a: Tensor, b: Tensor, h: float, hard: bool = False) -> Tensor:
+    """Soft min of two tensors (a·σ(h(b−a)) + b·σ(h(a−b)))."""
+    if hard:
+        return torch.minimum(a, b)
+    w = torch.sigmoid(h * (b - a))
+    return a * w + b * (1 - w)
+
+
+def soft_max2(a: Tensor, b: Tensor, h: float, hard: bool = False) -> Tensor:
+    return -soft_min2(-a, -b, h, hard)
+
+
+def suffix_soft_min(x: Tensor, h: float, hard: bool = False) -> Tensor:
+    """G along the last (time) axis: out[..., t] = soft-min over t' ≥ t, in O(T).
+
+    Two reverse cumulative sums: Σ x·e^{−h(x − m)} / Σ e^{−h(x − m)} over t' ≥ t, where m is the
+    sequence minimum, so every exponent is ≤ 0 (no overflow; with x ∈ [−1, 1] and h ≤ 40 the
+    smallest term e^{−80} ≈ 1.8e−35 stays above float32's normal range). CumSum with reverse
+    exports to ONNX; torch.cummin does not, so hard mode (exact suffix min) is for rules/tests.
+    """
+    if hard:
+        return torch.flip(torch.cummin(torch.flip(x, [-1]), dim=-1).values, [-1])
+    m = x.amin(-1, keepdim=True).detach()
+    e = torch.exp(-h * (x - m))
+    num = torch.flip(torch.cumsum(torch.flip(x * e, [-1]), -1), [-1])
+    den = torch.flip(torch.cumsum(torch.flip(e, [-1]), -1), [-1])
+    return num / den
+
+
+def suffix_soft_max(x: Tensor, h: float, hard: bool = False) -> Tensor:
+    """F along the last (time) axis: soft-max over t' ≥ t."""
+    return -suffix_soft_min(-x, h, hard)
+
+
+# ------------------------------------------------------------------------------ layers
+
+
+class TemporalLayer(nn.Module):
+    """Per member and predicate, a 3-way selection over {G, F, identity}.
+
+    ``last=True`` returns only t = 0 (ρ(·) = ρ(·, 0)), a plain reduction over time.
+    """
+
+    def __init__(self, members: int, predicates: int, last: bool) -> None:
+        super().__init__()
+        self.last = last
+        self.gate = nn.Parameter(torch.zeros(members, predicates, 3))  # logits: G, F, id
+
+    def forward(self, x: Tensor, h: float, hard: bool = False) -> Tensor:
+        # x: [M, B, P, T]
+        g = self.gate.softmax(-1)[:, None, :, :]  # [M, 1, P, 3]
+        if hard:  # crisp: the selected operator only
+            g = nn.functional.one_hot(self.gate.argmax(-1), 3).to(x.dtype)[:, None]
+        if self.last:
+            always = soft_min(x, -1, h, hard)  # [M, B, P]
+            eventually = soft_max(x, -1, h, hard)
+            now = x[..., 0]
+            return g[..., 0] * always + g[..., 1] * eventually + g[..., 2] * now
+        always = suffix_soft_min(x, h, hard)  # [M, B, P, T]
+        eventually = suffix_soft_max(x, h, hard)
+        return g[..., 0:1] * always + g[..., 1:2] * eventually + g[..., 2:3] * x
+
+
+def pair_indices(p: int) -> tuple[Tensor, Tensor]:
+    """All pairs j < k of p predicates (row-major: (0,1), (0,2), …, (p-2, p-1))."""
+    j, k = torch.triu_indices(p, p, offset=1)
+    return j, k
+
+
+class PropositionalLayer(nn.Module):
+    """All C(P, 2) pairs; each input through a negation gate tanh(w)·x, the pair through a
+    2-way selection over {∧, ∨}."""
+
+    def __init__(self, members: int, predicates: int, generator: torch.Generator) -> None:
+        super().__init__()
+        j, k = pair_indices(predicates)
+        self.register_buffer("j", j, persistent=False)
+        self.register_buffer("k", k, persistent=False)
+        c = len(j)
+        # negation weights start away from 0 (tanh(0) would erase the input), random sign
+        sign = torch.randint(0, 2, (members, c, 2), generator=generator) * 2 - 1
+        self.neg = nn.Parameter(sign * (1.0 + 0.5 * torch.rand(members, c, 2, generator=generator)))
+        self.gate = nn.Parameter(0.1 * torch.randn(members, c, 2, generator=generator))  # ∧, ∨
+
+    def forward(self, x: Tensor, h: float, hard: bool = False) -> Tensor:
+        # x: [M, B, P] → clusters [M, B, C]
+        neg = torch.sign(self.neg) if hard else torch.tanh(self.neg)  # [M, C, 2]
+        a = x[:, :, self.j] * neg[:, None, :, 0]
+        b = x[:, :, self.k] * neg[:, None, :, 1]
+        return _gated(a, b, self.gate[:, None], h, hard)
+
+
+def _gated(a: Tensor, b: Tensor, logits: Tensor, h: float, hard: bool) -> Tensor:
+    """w∧·(a ∧ b) + w∨·(a ∨ b) with (w∧, w∨) = softmax(logits) (or one-hot when hard)."""
+    if hard:
+        return torch.where(logits[..., 0] >= logits[..., 1], torch.minimum(a, b), torch.maximum(a, b))
+    w = logits.softmax(-1)
+    return w[..., 0] * soft_min2(a, b, h) + w[..., 1] * soft_max2(a, b, h)
+
+
+class Aggregation(nn.Module):
+    """Gated ∧/∨ between neighbouring inputs, down to one value.
+
+    ``chain``: the paper's left fold ((c1 ∘ c2) ∘ c3) ∘ …, n−1 gates applied in sequence.
+    ``tree``: neighbours paired level by level (log₂ n levels, an odd one passes through),
+    the same number of gates, vectorised per level.
+    Gate logits: [M, n−1, 2] (∧, ∨); `and_logits()` lists every ∧ logit for the β step.
+    """
+
+    def __init__(self, members: int, inputs: int, mode: str, generator: torch.Generator) -> None:
+        super().__init__()
+        if mode not in ("chain", "tree"):
+            raise ValueError(f"aggregation mode {mode!r}: expected 'chain' or 'tree'")
+        self.mode, self.inputs = mode, inputs
+        self.gate = nn.Parameter(0.1 * torch.randn(members, max(inputs - 1, 1), 2, generator=generator))
+        # tree: how many gates each level uses
+        sizes, n = [], inputs
+        while n > 1:
+            sizes.append(n // 2)
+            n = n - n // 2
+        self.level_sizes = sizes
+
+    def forward(self, x: Tensor, h: float, hard: bool = False) -> Tensor:
+        # x: [M, B, n] → [M, B]
+        if self.inputs == 1:
+            return x[..., 0]
+        g = self.gate[:, None]  # [M, 1, n-1, 2]
+        if self.mode == "chain":
+            z = x[..., 0]
+            for i in range(1, self.inputs):
+                z = _gated(z, x[..., i], g[:, :, i - 1], h, hard)
+            return z
+        used = 0
+        while x.shape[-1] > 1:
+            n = x.shape[-1]
+            pairs = n // 2
+            a, b = x[..., 0:2 * pairs:2], x[..., 1:2 * pairs:2]
+            y = _gated(a, b, g[:, :, used:used + pairs], h, hard)
+            used += pairs
+            x = torch.cat([y, x[..., 2 * pairs:]], -1) if n % 2 else y
+        return x[..., 0]
+
+    def and_logits(self) -> Tensor:
+        return self.gate[..., 0]
+
+
+# ------------------------------------------------------------------------------ the network
+
+
+class ScoringLogicNetwork(nn.Module):
+    """An ensemble of M SLN members over a shared predicate layer with per-member θ.
+
+    forward(signals [B, T, S]) → (score [B], member_scores [B, M]).
+    """
+
+    def __init__(self, predicate_layer: nn.Module, *, members: int = 10, temporal_layers: int = 2,
+                 hardness: float = 10.0, aggregation: str = "tree", seed: int = 0) -> None:
+        super().__init__()
+        gen = torch.Generator().manual_seed(seed)
+        self.predicates = predicate_layer  # [B, T, S] → [M, B, T, P]
+        p = predicate_layer.num_predicates
+        self.members, self.hardness = members, hardness
+        self.temporal = nn.ModuleList(
+            [TemporalLayer(members, p, last=(i == temporal_layers - 1)) for i in range(temporal_layers)])
+        for layer in self.temporal:  # start undecided but not uniform: members differ
+            nn.init.normal_(layer.gate, std=0.5, generator=gen)
+        self.propositional = PropositionalLayer(members, p, gen)
+        clusters = p * (p - 1) // 2
+        self.aggregate = Aggregation(members, clusters, aggregation, gen)
+        self.ensemble = Aggregation(1, members, aggregation, gen)
+
+    def member_scores(self, signals: Tensor, hard: bool = False) -> Tensor:
+        """[M, B] scores of each member."""
+        h = self.hardness
+        x = self.predicates(signals)  # [M, B, T, P]
+        x = x.transpose(-1, -2)  # [M, B, P, T]
+        for layer in self.temporal:
+            x = layer(x, h, hard)  # [M, B, P, T] … last: [M, B, P]
+        c = self.propositional(x, h, hard)  # [M, B, C]
+        return self.aggregate(c, h, hard)  # [M, B]
+
+    def forward(self, signals: Tensor, hard: bool = False) -> tuple[Tensor, Tensor]:
+        m = self.member_scores(signals, hard)  # [M, B]
+        score = self.ensemble(m.T[None], self.hardness, hard)[0]  # [B]
+        return score, m.T
+
+    def aggregation_layers(self) -> list[Aggregation]:
+        return [self.aggregate, self.ensemble]
+
+    @torch.no_grad()
+    def raise_and_weights(self, beta: float, w_max: float) -> None:
+        """Algorithm 1's β step: every aggregation layer's ∧ weight w∧ ← min(w∧ + β, w_max)."""
+        for layer in self.aggregation_layers():
+            layer.gate[..., 0].add_(beta).clamp_(max=w_max)
+
+
+def num_clusters(p: int) -> int:
+    return math.comb(p, 2)
