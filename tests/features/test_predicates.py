@@ -1,0 +1,379 @@
+"""The predicate catalogue: its declarations, its signs, the vectorised torch layer (values,
+gradients, clamping, ensemble members) and the ONNX export of that layer."""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from features import predicates as P
+from features.catalogue import NUM_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES
+from pipeline.config import PredicatesConfig, load_config
+
+REPO = Path(__file__).resolve().parents[2]
+PAIRS = [pytest.param(p, id=p.name) for p in P.CATALOGUE]
+
+
+def _signals(*rows: dict[str, float], order: tuple[str, ...] = SIGNAL_NAMES) -> torch.Tensor:
+    """[1, len(rows), S]: the given channel values, 0 elsewhere."""
+    out = torch.zeros(1, len(rows), len(order))
+    for t, values in enumerate(rows):
+        for name, v in values.items():
+            out[0, t, order.index(name)] = v
+    return out
+
+
+def _value(name: str, **signals: float) -> float:
+    """A predicate's value at init θ, through the layer."""
+    return P.PredicateLayer([name])(_signals(signals))[0, 0, 0].item()
+
+
+_FULL: dict[str, P.PredicateLayer] = {}
+
+
+def _full_layer() -> P.PredicateLayer:
+    if "all" not in _FULL:
+        _FULL["all"] = P.PredicateLayer(P.NAMES)
+    return _FULL["all"]
+
+
+# ------------------------------------------------------------------------------ declarations
+def test_counts_kinds_and_categories() -> None:
+    assert len(P.ACTIONS) == 20 and len(P.CONDITIONS) == 63 and len(P.CATALOGUE) == 83
+    assert P.CATALOGUE == P.ACTIONS + P.CONDITIONS  # actions first
+    assert all(p.kind == "action" for p in P.ACTIONS)
+    assert all(p.kind == "condition" for p in P.CONDITIONS)
+    assert len(set(P.NAMES)) == 83
+    assert {p.category for p in P.CATALOGUE} == set(P.CATEGORIES)
+    assert {p.category for p in P.ACTIONS} == set(P.CATEGORIES)
+
+
+def test_every_signal_exists_and_every_theta_range_holds_its_init() -> None:
+    for p in P.CATALOGUE:
+        assert p.signals and set(p.signals) <= set(SIGNAL_INDEX), p.name
+        assert p.scale > 0 and p.description and p.formula, p.name
+        for th in p.thetas:
+            assert th.lo < th.hi and th.lo <= th.init <= th.hi, (p.name, th)
+            assert th.unit, (p.name, th)
+
+
+def test_manifest_entries_are_json_ready() -> None:
+    entries = json.loads(json.dumps(P.manifest_entries()))
+    assert [e["name"] for e in entries] == list(P.NAMES)
+    ttc = entries[P.NAMES.index("SafeTTC")]
+    assert ttc == {
+        "name": "SafeTTC", "kind": "action", "category": "safety", "signals": ["ttc"],
+        "formula": "ttc ≥ θ_ttc", "description": ttc["description"],
+        "thetas": [{"name": "ttc", "init": 3.0, "range": [1.0, 5.0], "unit": "s"}], "scale": 1.0,
+    }
+
+
+def test_formulas_read_as_the_paper_writes_them() -> None:
+    assert P.get("InDrivable").formula == "drivable_margin ≥ −θ_margin"
+    assert P.get("Comfortable").formula == (
+        "accel_lon ≤ θ_forward ∧ accel_lon ≥ −θ_backward ∧ accel_lat ≤ θ_left ∧ "
+        "accel_lat ≥ −θ_right")
+    assert P.get("Cruise").formula == "|accel_lon| ≤ θ_accel ∧ speed ≥ 1"
+    assert P.get("ChangeLaneLeft").formula == "lateral_from_start_lane ≥ θ_fraction·lane_width"
+    assert P.get("CanStop").formula == (
+        "stop_line_ahead ≥ speed²/(2·θ_decel) ∨ stop_line_ahead ≥ 99")
+    assert P.get("CanStart").formula == "lead_gap ≥ θ_gap ∧ ¬light_red"
+    assert P.get("TrafficLightRed").formula == "light_red"
+    assert P.get("SafeTTC").render({"ttc": 2.5}) == "ttc ≥ 2.5"
+
+
+def test_select_and_get_report_unknown_names() -> None:
+    assert [p.name for p in P.select(["Stop", "SafeTTC"])] == ["Stop", "SafeTTC"]
+    with pytest.raises(P.UnknownPredicateError) as err:
+        P.select(["SafeTTC", "SafeTCC", "Flying"])
+    message = str(err.value)
+    assert "['SafeTCC', 'Flying']" in message and "did you mean ['SafeTTC']" in message
+    with pytest.raises(P.UnknownPredicateError, match="'Nope'"):
+        P.get("Nope")
+
+
+def test_a_bad_declaration_is_refused() -> None:
+    with pytest.raises(P.PredicateDefinitionError, match="outside"):
+        P._p("Bad", P.ACT, "safety", 1.0, P.ge("ttc", "t"), [P.th("t", 9.0, 1.0, 5.0, "s")],
+             {"ttc": 1.0}, {"ttc": 0.0}, "θ init outside its range")
+    with pytest.raises(P.PredicateDefinitionError, match="does not define"):
+        P._p("Bad", P.ACT, "safety", 1.0, P.ge("warp"), [], {"warp": 1.0}, {"warp": 0.0}, "?")
+
+
+# ------------------------------------------------------------------------------ signs and values
+@pytest.mark.parametrize("pred", PAIRS)
+def test_documented_examples_have_the_right_sign(pred: P.Predicate) -> None:
+    """Each predicate holds on its true example and fails on its false one (at init θ), in the
+    reference and in the layer: this is what catches sign errors."""
+    ref_true = pred.value({k: torch.tensor(v) for k, v in pred.true_example.items()}).item()
+    ref_false = pred.value({k: torch.tensor(v) for k, v in pred.false_example.items()}).item()
+    assert ref_true > 0.2 and ref_false < -0.2, (ref_true, ref_false)
+    out = P.PredicateLayer([pred.name])(_signals(pred.true_example, pred.false_example))
+    assert out[0, :, 0].tolist() == pytest.approx([ref_true, ref_false], abs=1e-6)
+
+
+def test_known_answers() -> None:
+    assert P.get("SafeTTC").theta_init == {"ttc": 3.0}
+    assert _value("SafeTTC", ttc=5.0) > 0.5 and _value("SafeTTC", ttc=1.0) < -0.5
+    assert _value("InDrivable", drivable_margin=-1.0) < -0.5
+    assert _value("InDrivable", drivable_margin=0.5) > 0.5
+    assert _value("SpeedLimit", speed_over_limit=3.0) < -0.5
+    assert _value("SpeedLimit", speed_over_limit=0.0) > 0.3
+    assert _value("Comfortable", accel_lon=-3.0, accel_lat=0.0) < -0.5
+    assert _value("Comfortable", accel_lon=0.0, accel_lat=0.0) > 0.3
+    assert _value("Stop", speed=0.1) > 0.3 and _value("Stop", speed=1.0) < -0.5
+    assert _value("TrafficLightRed", light_red=1.0) > 0.99
+    assert _value("TrafficLightRed", light_red=0.0) < -0.99
+
+
+def test_can_stop_is_smooth_and_safe_at_standstill() -> None:
+    layer = P.PredicateLayer(["CanStop", "CanDecelerateNormal"])
+    x = _signals({"stop_line_ahead": 5.0, "speed": 0.0, "lead_gap": 5.0, "lead_rel_speed": 0.0},
+                 {"stop_line_ahead": 5.0, "speed": 20.0, "lead_gap": 5.0, "lead_rel_speed": -20.0},
+                 {"stop_line_ahead": 100.0, "speed": 30.0, "lead_gap": 100.0,
+                  "lead_rel_speed": 5.0})
+    out = layer(x)[0]
+    assert (out[0] > 0.5).all() and (out[1] < -0.5).all() and (out[2] > 0.5).all()
+    out[0].sum().backward()
+    assert torch.isfinite(layer.theta_raw.grad).all()
+    assert layer.theta_raw.grad.abs().max() == 0  # no braking distance at v = 0
+
+
+def test_layer_matches_the_reference_definitions() -> None:
+    gen = torch.Generator().manual_seed(1)
+    x = torch.randn(4, 16, NUM_SIGNALS, generator=gen) * 20
+    names = list(P.NAMES)
+    random.Random(0).shuffle(names)
+    layer = P.PredicateLayer(names)
+    with torch.no_grad():  # some θ away from init
+        layer.theta_raw.copy_(layer.theta_lo + torch.rand(len(layer.theta_names), generator=gen)
+                              * (layer.theta_hi - layer.theta_lo))
+    out = layer(x)
+    theta = dict(zip(layer.theta_names, layer.theta, strict=True))
+    values = {s: x[..., i] for i, s in enumerate(SIGNAL_NAMES)}
+    for j, p in enumerate(layer.predicates):
+        ref = p.value(values, {t.name: theta[f"{p.name}.{t.name}"] for t in p.thetas})
+        torch.testing.assert_close(out[..., j], ref, atol=1e-5, rtol=1e-5, msg=p.name)
+
+
+def test_signal_order_is_taken_from_the_caller() -> None:
+    order = list(SIGNAL_NAMES)
+    random.Random(3).shuffle(order)
+    x = torch.randn(2, 5, NUM_SIGNALS) * 10
+    perm = [SIGNAL_INDEX[s] for s in order]
+    same = P.PredicateLayer(P.NAMES, signal_names=order)(x[..., perm])
+    torch.testing.assert_close(same, _full_layer()(x))
+    with pytest.raises(ValueError, match="lacks \\['ttc'\\]"):
+        P.PredicateLayer(["SafeTTC"], signal_names=["speed"])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-1e4, 1e4, allow_nan=False, width=32), min_size=NUM_SIGNALS,
+             max_size=3 * NUM_SIGNALS),
+    st.floats(0.0, 1.0),
+)
+def test_values_are_finite_and_bounded_for_any_finite_signals(values: list[float],
+                                                              frac: float) -> None:
+    steps = len(values) // NUM_SIGNALS
+    x = torch.tensor(values[: steps * NUM_SIGNALS]).reshape(1, steps, NUM_SIGNALS)
+    layer = P.PredicateLayer(P.NAMES)
+    with torch.no_grad():
+        layer.theta_raw.copy_(layer.theta_lo + frac * (layer.theta_hi - layer.theta_lo))
+    out = layer(x)
+    assert out.shape == (1, steps, 83)
+    assert torch.isfinite(out).all() and out.abs().max() <= 1.0
+    out.sum().backward()
+    assert torch.isfinite(layer.theta_raw.grad).all()
+
+
+def test_extreme_signals_saturate_cleanly() -> None:
+    x = torch.stack([torch.full((NUM_SIGNALS,), v) for v in (-1e4, -1e2, 0.0, 1e2, 1e4)])
+    out = _full_layer()(x[None])
+    assert torch.isfinite(out).all() and out.abs().max() <= 1.0
+
+
+@pytest.mark.parametrize("pred", [pytest.param(p, id=p.name) for p in P.CATALOGUE if p.thetas])
+def test_every_theta_gets_a_gradient_on_unsaturated_inputs(pred: P.Predicate) -> None:
+    """Inputs scattered around and between the documented examples: each θ is the active,
+    unsaturated threshold somewhere, so its gradient is finite and non-zero."""
+    gen = torch.Generator().manual_seed(0)
+    n = 4096
+    lam = torch.rand(n, generator=gen) * 2 - 0.5
+    rows = {}
+    for s in pred.signals:
+        a, b = pred.true_example[s], pred.false_example[s]
+        spread = max(abs(a - b), 1.0)
+        rows[s] = a + (b - a) * lam + spread * torch.randn(n, generator=gen)
+    x = torch.zeros(1, n, NUM_SIGNALS)
+    for s, v in rows.items():
+        x[0, :, SIGNAL_INDEX[s]] = v
+    layer = P.PredicateLayer([pred.name])
+    out = layer(x)
+    assert (out.abs() < 0.9).any()
+    out.sum().backward()
+    grad = layer.theta_raw.grad
+    assert torch.isfinite(grad).all()
+    assert (grad.abs() > 1e-4).all(), dict(zip(layer.theta_names, grad.tolist(), strict=True))
+
+
+# ------------------------------------------------------------------------------ θ handling
+def test_theta_is_clamped_to_its_range_and_reported_with_units() -> None:
+    layer = P.PredicateLayer(["SafeTTC", "Comfortable", "TrafficLightRed"])
+    assert layer.theta_names == ("SafeTTC.ttc", "Comfortable.forward", "Comfortable.backward",
+                                 "Comfortable.left", "Comfortable.right")
+    x = _signals({"ttc": 4.9}, {"ttc": 5.5})
+    with torch.no_grad():
+        layer.theta_raw[0] = 42.0  # far above hi = 5 s
+    clamped = layer(x)
+    with torch.no_grad():
+        layer.theta_raw[0] = 5.0
+    torch.testing.assert_close(clamped, layer(x))
+    assert clamped[0, 0, 0] < 0 < clamped[0, 1, 0]  # 4.9 s < θ = 5 s < 5.5 s
+    with torch.no_grad():
+        layer.theta_raw[1:] = torch.tensor([-1.0, 2.0, 9.0, 0.5])
+    layer.clamp_()
+    assert layer.theta_raw.tolist() == pytest.approx([5.0, 0.0, 2.0, 5.0, 0.5])
+    thetas = layer.thetas()
+    assert thetas["SafeTTC.ttc"] == {"value": 5.0, "unit": "s", "init": 3.0, "range": [1.0, 5.0]}
+    assert thetas["Comfortable.left"]["unit"] == "m/s^2"
+
+
+def test_clamp_passes_gradient_inside_the_range_only() -> None:
+    layer = P.PredicateLayer(["SafeTTC"])
+    layer(_signals({"ttc": 3.0})).sum().backward()
+    assert layer.theta_raw.grad.item() < 0  # a higher threshold makes ttc = 3 s less safe
+    layer.zero_grad()
+    with torch.no_grad():
+        layer.theta_raw[0] = 7.0
+    layer(_signals({"ttc": 3.0})).sum().backward()
+    assert layer.theta_raw.grad.item() == 0
+
+
+def test_ensemble_members_have_their_own_theta() -> None:
+    names = ["SafeTTC", "ChangeLaneLeft", "CanStop", "NoCollision", "Comfortable", "Stop"]
+    x = torch.randn(3, 7, NUM_SIGNALS) * 5
+    plain = P.PredicateLayer(names, members=4)
+    assert plain.theta_raw.shape == (4, 9)
+    torch.testing.assert_close(plain(x), P.PredicateLayer(names)(x).expand(4, -1, -1, -1))
+
+    ens = P.PredicateLayer(names, members=4, jitter=0.05, seed=7)
+    again = P.PredicateLayer(names, members=4, jitter=0.05, seed=7)
+    assert torch.equal(ens.theta_raw, again.theta_raw)
+    assert not torch.equal(ens.theta_raw[0], ens.theta_raw[1])
+    assert ((ens.theta >= ens.theta_lo) & (ens.theta <= ens.theta_hi)).all()
+    out = ens(x)
+    assert out.shape == (4, 3, 7, len(names))
+    for m in range(4):
+        single = P.PredicateLayer(names)
+        with torch.no_grad():
+            single.theta_raw.copy_(ens.theta_raw[m])
+        torch.testing.assert_close(out[m], single(x))
+    out[1].sum().backward()
+    grad = ens.theta_raw.grad
+    assert grad[1].abs().sum() > 0 and grad[[0, 2, 3]].abs().sum() == 0
+    assert len(ens.thetas()["SafeTTC.ttc"]["value"]) == 4
+    assert list(ens.state_dict()) == ["theta_raw"]  # the tables are rebuilt from the names
+    restored = P.PredicateLayer(names, members=4)
+    restored.load_state_dict(ens.state_dict())
+    torch.testing.assert_close(restored(x), ens(x))
+
+
+# ------------------------------------------------------------------------------ ONNX
+def _onnx_parity(layer: P.PredicateLayer, tmp_path: Path) -> float:
+    layer.eval()
+    example = torch.randn(2, 80, len(layer.signal_names))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        program = torch.onnx.export(
+            layer, (example,), dynamo=True, opset_version=18, input_names=["signals"],
+            output_names=["values"], verbose=False,
+            dynamic_shapes={"signals": {0: torch.export.Dim("batch")}},
+        )
+    path = tmp_path / "predicates.onnx"
+    program.save(str(path))
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    gen = torch.Generator().manual_seed(5)
+    x = torch.randn(5, 80, len(layer.signal_names), generator=gen) * 30
+    x[0] = 0.0
+    (got,) = session.run(None, {"signals": x.numpy()})
+    with torch.no_grad():
+        want = layer(x).numpy()
+    assert got.shape == want.shape
+    return float(np.abs(got - want).max())
+
+
+def test_onnx_export_of_a_subset_matches_torch(tmp_path: Path) -> None:
+    cfg = load_config(REPO / "params.yaml")
+    names = P.predicate_names(cfg.predicates, "stopping")[::-1]
+    order = list(SIGNAL_NAMES)[::-1]
+    assert _onnx_parity(P.PredicateLayer(names, signal_names=order), tmp_path) <= 1e-5
+    plain = P.PredicateLayer(["TrafficLightRed", "SafeTTC"])  # no |s|, no composite
+    assert _onnx_parity(plain, tmp_path) <= 1e-5
+
+
+def test_onnx_export_of_all_83_with_members_matches_torch(tmp_path: Path) -> None:
+    assert _onnx_parity(P.PredicateLayer(P.NAMES), tmp_path) <= 1e-5
+    ens = P.PredicateLayer(P.NAMES, members=3, jitter=0.05)
+    assert _onnx_parity(ens, tmp_path) <= 1e-5
+
+
+# ------------------------------------------------------------------------------ params.yaml
+def test_params_yaml_selects_10_to_20_conditions_per_type() -> None:
+    cfg = load_config(REPO / "params.yaml")
+    assert set(cfg.predicates.conditions) == set(cfg.scenarios.types)
+    for type_ in cfg.scenarios.types:
+        listed = cfg.predicates.conditions[type_]
+        assert 10 <= len(listed) <= 20 and len(set(listed)) == len(listed), type_
+        names = P.predicate_names(cfg.predicates, type_)
+        assert names[:20] == list(P.ACTION_NAMES)
+        assert sorted(names[20:], key=P.NAMES.index) == names[20:]
+        assert set(names[20:]) == set(listed)
+    assert P.predicate_names(cfg.predicates, "all") == list(P.NAMES)
+
+
+def test_predicate_names_reports_bad_config() -> None:
+    cfg = PredicatesConfig(conditions={"turn": ["RouteTurnsLeft", "TurnLeftt"],
+                                       "odd": ["SafeTTC"]})
+    with pytest.raises(P.UnknownPredicateError, match="TurnLeftt"):
+        P.predicate_names(cfg, "turn")
+    with pytest.raises(P.UnknownPredicateError, match="actions"):
+        P.predicate_names(cfg, "odd")
+    with pytest.raises(KeyError, match="following"):
+        P.predicate_names(cfg, "following")
+    subset = PredicatesConfig(all_types=["EgoFast", "EgoSlow"])
+    assert P.predicate_names(subset, "all")[20:] == ["EgoSlow", "EgoFast"]
+
+
+# ------------------------------------------------------------------------------ speed
+def test_all_83_forward_backward_is_vectorised() -> None:
+    """P = 83, B = 32, T = 80: a few ms on 2 CPU cores (DESIGN target ~1–3 ms); the bound
+    here is loose so that a loaded CI runner passes, but a Python loop over B or T fails."""
+    layer = P.PredicateLayer(P.NAMES)
+    x = torch.randn(32, 80, NUM_SIGNALS) * 5
+    w = torch.randn(32, 80, 83)
+
+    def step() -> float:
+        t0 = time.perf_counter()
+        layer.zero_grad()
+        (layer(x) * w).sum().backward()
+        return time.perf_counter() - t0
+
+    for _ in range(5):
+        step()
+    median = statistics.median(step() for _ in range(30))
+    print(f"P=83 B=32 T=80 forward+backward: {1e3 * median:.2f} ms (median of 30)")
+    assert median < 0.05
+    assert math.isfinite(layer.theta_raw.grad.abs().sum().item())
