@@ -8,7 +8,6 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-import pytest
 import shapely
 
 from etl.nuplan_db import read_log
@@ -21,13 +20,6 @@ from pipeline.config import load_config
 
 REPO = Path(__file__).resolve().parents[2]
 MAPS = ["us-nv-las-vegas-strip", "us-pa-pittsburgh-hazelwood"]
-
-
-@pytest.fixture(scope="module")
-def synth_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("synth")
-    run(out, logs=4, seed=3, duration_s=45.0, locations=MAPS, workers=2, progress=False)
-    return out
 
 
 def _sha(path: Path) -> str:

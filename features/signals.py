@@ -1,0 +1,566 @@
+"""Per-step signals of plans in a scene: `signals_for(scene, plans) → float32[N, T, S]`.
+
+One function serves both uses (DESIGN §4): the ETL (N = 1, the logged ego path over a whole
+log) and online scoring (N candidate plans in the same scene). Everything is vectorised over
+plans, steps and agents with numpy; map queries go through `features.geometry.MapIndex`
+(precomputed once per map), agent geometry is closed-form (separating-axis box distances,
+analytic constant-velocity time to collision). Channel order and units: `features.catalogue`.
+
+Frames: the plan's reference point is the rear axle (nuPlan's ego_pose); agents are boxes
+centred on their reference point. Lateral quantities are positive to the left.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from features.catalogue import (
+    DIST_CAP_M,
+    MARGIN_CAP_M,
+    NUM_SIGNALS,
+    REGION_CAP_M,
+    SIGNAL_INDEX,
+    TIME_CAP_S,
+)
+from features.geometry import MapIndex
+
+# Chrysler Pacifica (nuPlan's ego): rear axle → front / back bumper, width (DESIGN §2)
+EGO_FRONT_M, EGO_REAR_M, EGO_WIDTH_M = 4.049, 1.127, 2.297
+EGO_HALF_LENGTH_M = (EGO_FRONT_M + EGO_REAR_M) / 2
+EGO_CENTRE_OFFSET_M = (EGO_FRONT_M - EGO_REAR_M) / 2  # box centre ahead of the rear axle
+
+# Agent category codes used in `AgentTracks.category`
+CATEGORY_CODES: dict[str, int] = {
+    "vehicle": 0,
+    "bicycle": 1,
+    "pedestrian": 2,
+    "traffic_cone": 3,
+    "barrier": 4,
+    "czone_sign": 5,
+    "generic_object": 6,
+}
+VEHICLE, BICYCLE, PEDESTRIAN, CONE, BARRIER, CZONE, GENERIC = range(7)
+LIGHT_CODES = {"green": 0, "yellow": 1, "red": 2, "unknown": 3}
+NO_LIGHT = -1
+
+CORRIDOR_MARGIN_M = 0.3  # lateral clearance counted as "in the ego's path"
+DEFAULT_LANE_WIDTH_M = 3.5
+
+
+@dataclass
+class AgentTracks:
+    """Other agents over the T steps of a scene, padded to A tracks (``valid`` marks real data).
+
+    Static objects are tracks with zero velocity. All arrays are [T, A] except ``category``,
+    ``length`` and ``width`` ([A]).
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    valid: np.ndarray  # bool
+    length: np.ndarray
+    width: np.ndarray
+    category: np.ndarray  # int codes, CATEGORY_CODES
+    on_crosswalk: np.ndarray | None = None  # bool [T, A], filled by `Scene`
+
+    @property
+    def num_steps(self) -> int:
+        return self.x.shape[0]
+
+    @property
+    def num_agents(self) -> int:
+        return self.x.shape[1]
+
+    @classmethod
+    def empty(cls, steps: int) -> AgentTracks:
+        z = np.zeros((steps, 0))
+        return cls(
+            z,
+            z,
+            z,
+            z,
+            z,
+            np.zeros((steps, 0), bool),
+            np.zeros(0),
+            np.zeros(0),
+            np.zeros(0, np.int64),
+        )
+
+
+@dataclass
+class Scene:
+    """Everything a plan is scored against: the map, the agents' states and the traffic lights
+    at each step of the horizon (known futures: the paper's and PDM's assumption), the route.
+    """
+
+    index: MapIndex
+    agents: AgentTracks
+    dt_s: float = 0.05
+    lights: dict[int, np.ndarray] = field(default_factory=dict)  # connector node → status [T]
+    route_mask: np.ndarray | None = None  # bool [num_nodes]
+    _agent_accel: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        a = self.agents
+        if a.on_crosswalk is None:
+            if a.num_agents:
+                xy = np.stack([a.x.ravel(), a.y.ravel()], -1)
+                inside = self.index.signed_distance("crosswalks", xy, cap=1.0) > 0
+                a.on_crosswalk = inside.reshape(a.x.shape) & a.valid & (a.category == PEDESTRIAN)
+            else:
+                a.on_crosswalk = np.zeros(a.x.shape, bool)
+        speed = np.hypot(a.vx, a.vy)
+        self._agent_accel = (
+            np.gradient(speed, self.dt_s, axis=0) if a.num_steps > 1 else np.zeros_like(speed)
+        )
+        self._light_table = self._build_light_table()
+
+    def _build_light_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """(sorted connector nodes [L], status codes [T, L]) for vectorised lookups."""
+        nodes = np.array(sorted(self.lights), dtype=np.int64)
+        steps = self.agents.num_steps
+        table = np.full((steps, len(nodes)), NO_LIGHT, np.int8)
+        for j, n in enumerate(nodes):
+            table[:, j] = self.lights[int(n)][:steps]
+        return nodes, table
+
+    def light_status(self, t: np.ndarray, node: np.ndarray) -> np.ndarray:
+        """Status code of connector ``node`` at step ``t`` (NO_LIGHT where it has none)."""
+        nodes, table = self._light_table
+        if len(nodes) == 0:
+            return np.full(node.shape, NO_LIGHT, np.int8)
+        j = np.clip(np.searchsorted(nodes, node), 0, len(nodes) - 1)
+        hit = nodes[j] == node
+        return np.where(hit, table[np.clip(t, 0, table.shape[0] - 1), j], NO_LIGHT)
+
+
+@dataclass
+class Plans:
+    """N candidate plans of T steps: rear-axle pose, speed and longitudinal acceleration."""
+
+    x: np.ndarray  # [N, T] float64
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    accel: np.ndarray
+
+    @classmethod
+    def from_array(cls, plans: np.ndarray, dt_s: float = 0.05) -> Plans:
+        """``plans`` [N, T, 3] (x, y, heading) or [N, T, 5] (… speed, accel_lon)."""
+        p = np.asarray(plans, dtype=np.float64)
+        if p.ndim != 3 or p.shape[2] not in (3, 5):
+            raise ValueError(
+                f"plans: expected an array [N, T, 3] or [N, T, 5] "
+                f"(x, y, heading[, speed, accel_lon]), got shape {p.shape}"
+            )
+        if not np.isfinite(p).all():
+            raise ValueError("plans: contains NaN or inf")
+        if p.shape[2] == 5:
+            return cls(p[..., 0], p[..., 1], p[..., 2], p[..., 3], p[..., 4])
+        speed, accel = speed_from_poses(p[..., 0], p[..., 1], p[..., 2], dt_s)
+        return cls(p[..., 0], p[..., 1], p[..., 2], speed, accel)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.x.shape
+
+
+def speed_from_poses(
+    x: np.ndarray, y: np.ndarray, heading: np.ndarray, dt_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Signed speed along the heading and its derivative, by central differences ([N, T])."""
+    vx, vy = np.gradient(x, dt_s, axis=-1), np.gradient(y, dt_s, axis=-1)
+    speed = vx * np.cos(heading) + vy * np.sin(heading)
+    return speed, np.gradient(speed, dt_s, axis=-1)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def signals_for(scene: Scene, plans: Plans | np.ndarray, aux: dict | None = None) -> np.ndarray:
+    """Signals of every plan at every step: float32 [N, T, S], channel order `SIGNAL_NAMES`.
+
+    ``plans`` have the same T as the scene's agents (step t of a plan happens at step t of
+    the scene). Window-relative channels (``progress``, ``lateral_from_start_lane``) are taken
+    relative to step 0. If ``aux`` is given it receives the lane association per step
+    (``node``, ``lateral``, ``width``: [N, T]) so a caller can re-base windows of a long plan.
+    """
+    if not isinstance(plans, Plans):
+        plans = Plans.from_array(plans, scene.dt_s)
+    n, t = plans.shape
+    if t != scene.agents.num_steps:
+        raise ValueError(f"plans have {t} steps but the scene has {scene.agents.num_steps}")
+    out = np.empty((n, t, NUM_SIGNALS), np.float32)
+    ctx = _kinematics(plans, scene.dt_s, out)
+    _map_signals(scene, plans, ctx, out)
+    _agent_signals(scene, plans, ctx, out)
+    if aux is not None:
+        aux.update(node=ctx["node"], lateral=ctx["lateral"], width=ctx["lane_width"])
+    return out
+
+
+def _put(out: np.ndarray, name: str, value: np.ndarray) -> None:
+    out[..., SIGNAL_INDEX[name]] = value
+
+
+# ------------------------------------------------------------------------------ ego kinematics
+
+
+def _kinematics(p: Plans, dt: float, out: np.ndarray) -> dict:
+    heading = np.unwrap(p.heading, axis=-1)
+    yaw_rate = np.gradient(heading, dt, axis=-1)
+    yaw_accel = np.gradient(yaw_rate, dt, axis=-1)
+    jerk = np.gradient(p.accel, dt, axis=-1)
+    ds = np.hypot(np.diff(p.x, axis=-1), np.diff(p.y, axis=-1))
+    progress = np.concatenate([np.zeros((p.x.shape[0], 1)), np.cumsum(ds, axis=-1)], axis=-1)
+    moving = np.abs(p.speed) > 0.5
+    curvature = np.where(moving, yaw_rate / np.where(moving, p.speed, 1.0), 0.0)
+    _put(out, "speed", p.speed)
+    _put(out, "accel_lon", p.accel)
+    _put(out, "accel_lat", p.speed * yaw_rate)
+    _put(out, "jerk_lon", jerk)
+    _put(out, "yaw_rate", yaw_rate)
+    _put(out, "yaw_accel", yaw_accel)
+    _put(out, "path_curvature", curvature)
+    _put(out, "progress", progress)
+    c, s = np.cos(p.heading), np.sin(p.heading)
+    cx = p.x + c * EGO_CENTRE_OFFSET_M  # footprint centre
+    cy = p.y + s * EGO_CENTRE_OFFSET_M
+    return {"cos": c, "sin": s, "cx": cx, "cy": cy, "curvature": curvature}
+
+
+def footprint_corners(p: Plans) -> np.ndarray:
+    """Ego footprint corners [N, T, 4, 2] (front-left, front-right, rear-right, rear-left)."""
+    c, s = np.cos(p.heading)[..., None], np.sin(p.heading)[..., None]
+    lon = np.array([EGO_FRONT_M, EGO_FRONT_M, -EGO_REAR_M, -EGO_REAR_M])
+    lat = np.array([EGO_WIDTH_M, -EGO_WIDTH_M, -EGO_WIDTH_M, EGO_WIDTH_M]) / 2
+    return np.stack([p.x[..., None] + c * lon - s * lat, p.y[..., None] + s * lon + c * lat], -1)
+
+
+# ------------------------------------------------------------------------------ ego vs map
+
+
+def _map_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
+    idx = scene.index
+    n, t = p.shape
+    xy = np.stack([p.x.ravel(), p.y.ravel()], -1)
+    fix = idx.locate(xy, p.heading.ravel())
+    node = fix.node.reshape(n, t)
+    on_lane = node >= 0
+    safe = np.where(on_lane, node, 0)
+    s_on = fix.s.reshape(n, t)
+    lateral = np.where(on_lane, fix.lateral.reshape(n, t), 0.0)
+    ctx.update(node=node, lane_s=s_on, lateral=lateral)
+
+    corners = footprint_corners(p).reshape(-1, 2)
+    margin = idx.signed_distance("drivable", corners, cap=MARGIN_CAP_M).reshape(n, t, 4).min(-1)
+    _put(out, "drivable_margin", margin)
+    _put(out, "lane_offset", lateral)
+    _put(out, "heading_error", np.where(on_lane, fix.heading_error.reshape(n, t), 0.0))
+    width = np.where(on_lane, idx.width_m[safe], DEFAULT_LANE_WIDTH_M)
+    width = np.where(np.isfinite(width), width, DEFAULT_LANE_WIDTH_M)
+    ctx["lane_width"] = width
+    _put(out, "lane_width", width)
+    limit = np.where(on_lane, idx.speed_limit_mps[safe], np.nan)
+    limit = np.where(np.isfinite(limit), limit, 30.0)
+    _put(out, "speed_limit", limit)
+    _put(out, "speed_over_limit", p.speed - limit)
+
+    # region signed distances of the footprint (largest over corners and centre: + if any part in)
+    pts = np.concatenate(
+        [corners.reshape(n, t, 4, 2), np.stack([ctx["cx"], ctx["cy"]], -1)[:, :, None]], axis=2
+    ).reshape(-1, 2)
+    for name, region in (
+        ("in_intersection", "intersections"),
+        ("in_crosswalk", "crosswalks"),
+        ("in_carpark", "carpark_areas"),
+    ):
+        cap = REGION_CAP_M
+        d = idx.signed_distance(region, pts, cap=cap).reshape(n, t, 5).max(-1)
+        _put(out, name, d)
+
+    flat_node, flat_s = fix.node, fix.s
+    ahead = {
+        what: np.where(flat_node >= 0, idx.dist_ahead(what, flat_node, flat_s), DIST_CAP_M)
+        for what in ("intersection", "crosswalk", "stop_line")
+    }
+    _put(out, "intersection_ahead", ahead["intersection"].reshape(n, t))
+    _put(out, "crosswalk_ahead", ahead["crosswalk"].reshape(n, t))
+    stop = np.clip(ahead["stop_line"].reshape(n, t) - EGO_FRONT_M, 0.0, DIST_CAP_M)
+    stop = np.where(ahead["stop_line"].reshape(n, t) >= DIST_CAP_M, DIST_CAP_M, stop)
+    _put(out, "stop_line_ahead", stop)
+
+    # the connector the plan takes next: the next connector it actually drives on within the
+    # horizon, else the one its current lane leads into
+    conn = np.where(on_lane & idx.is_connector[safe], node, -1)
+    nxt = _next_nonneg(conn)
+    default = np.where(on_lane, idx.next_connector(safe.ravel()).reshape(n, t), -1)
+    nxt = np.where(nxt >= 0, nxt, default)
+    steps = np.broadcast_to(np.arange(t), (n, t))
+    status = scene.light_status(steps.ravel(), nxt.ravel()).reshape(n, t)
+    _put(out, "light_red", (status == LIGHT_CODES["red"]).astype(np.float32))
+    _put(out, "light_yellow", (status == LIGHT_CODES["yellow"]).astype(np.float32))
+    _put(out, "light_green", (status == LIGHT_CODES["green"]).astype(np.float32))
+    kind = np.where(on_lane, idx.stop_line_kind[safe], 0)
+    _put(out, "stop_sign_ahead", ((kind == 2) & (stop < DIST_CAP_M)).astype(np.float32))
+    curv = np.where(fix.sample >= 0, idx.curvature_ahead(np.maximum(fix.sample, 0)), 0.0)
+    _put(out, "lane_curvature_ahead", curv.reshape(n, t))
+    _put(out, "left_lane", (on_lane & idx.has_left[safe]).astype(np.float32))
+    _put(out, "right_lane", (on_lane & idx.has_right[safe]).astype(np.float32))
+    if scene.route_mask is not None:
+        on_route = on_lane & scene.route_mask[safe]
+        to_end = idx.route_dist_to_end(scene.route_mask, flat_node, flat_s).reshape(n, t)
+        to_end = np.where(np.isfinite(to_end), to_end, DIST_CAP_M)  # NaN off the route
+    else:
+        on_route = on_lane
+        to_end = np.full((n, t), DIST_CAP_M)
+    _put(out, "on_route", on_route.astype(np.float32))
+    _put(out, "route_end_ahead", to_end)
+    turn = np.where(nxt >= 0, idx.turn[np.maximum(nxt, 0)], 0)
+    _put(out, "route_turn", turn)
+    _put(out, "lateral_from_start_lane", lateral_from_start(idx, node, lateral, width))
+
+
+def _next_nonneg(a: np.ndarray) -> np.ndarray:
+    """out[n, t] = the first a[n, t'] ≥ 0 with t' ≥ t (else -1): a backward fill along T."""
+    n, t = a.shape
+    pos = np.where(a >= 0, np.arange(t), t)
+    nxt = np.minimum.accumulate(pos[:, ::-1], axis=1)[:, ::-1]
+    padded = np.concatenate([a, np.full((n, 1), -1)], axis=1)
+    return np.take_along_axis(padded, nxt, axis=1)
+
+
+def lateral_from_start(
+    idx: MapIndex, node: np.ndarray, lateral: np.ndarray, width: np.ndarray
+) -> np.ndarray:
+    """Lateral displacement from the centre line of the lane at step 0 (+ left), [N, T].
+
+    Being in the left (right) neighbour of the start lane counts one lane width to the left
+    (right); other lanes (after an intersection) continue the lateral offset.
+    """
+    start = node[:, :1]
+    left_of_start = np.where(start >= 0, idx.left_node[np.maximum(start, 0)], -2)
+    right_of_start = np.where(start >= 0, idx.right_node[np.maximum(start, 0)], -2)
+    shift = np.where(node == left_of_start, width, np.where(node == right_of_start, -width, 0.0))
+    return lateral + shift - lateral[:, :1]
+
+
+# ------------------------------------------------------------------------------ ego vs agents
+
+
+def _agent_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
+    a = scene.agents
+    n, t = p.shape
+    if a.num_agents == 0:
+        _no_agents(p, out)
+        return
+    c, s = ctx["cos"][..., None], ctx["sin"][..., None]  # [N, T, 1]
+    dx = a.x[None] - ctx["cx"][..., None]  # [N, T, A]
+    dy = a.y[None] - ctx["cy"][..., None]
+    lon = dx * c + dy * s  # agent centre in the ego frame (from the footprint centre)
+    lat = -dx * s + dy * c
+    dh = _wrap(a.heading[None] - p.heading[..., None])
+    cdh, sdh = np.abs(np.cos(dh)), np.abs(np.sin(dh))
+    hl, hw = a.length / 2, a.width / 2  # [A]
+    ext_lon = hl * cdh + hw * sdh  # agent half-extent along the ego axes
+    ext_lat = hl * sdh + hw * cdh
+    # separating-axis distance of the two boxes (ego axes and agent axes)
+    sep_ego = np.maximum(
+        np.abs(lon) - EGO_HALF_LENGTH_M - ext_lon, np.abs(lat) - EGO_WIDTH_M / 2 - ext_lat
+    )
+    a_lon = lon * np.cos(dh) + lat * np.sin(dh)  # ego centre seen from the agent (sign irrelevant)
+    a_lat = -lon * np.sin(dh) + lat * np.cos(dh)
+    e_ext_lon = EGO_HALF_LENGTH_M * cdh + EGO_WIDTH_M / 2 * sdh
+    e_ext_lat = EGO_HALF_LENGTH_M * sdh + EGO_WIDTH_M / 2 * cdh
+    sep_agent = np.maximum(np.abs(a_lon) - hl - e_ext_lon, np.abs(a_lat) - hw - e_ext_lat)
+    sep = np.maximum(sep_ego, sep_agent)
+    valid = np.broadcast_to(a.valid[None], sep.shape)
+    sep = np.where(valid, sep, np.inf)
+    dist = np.maximum(sep, 0.0)
+    cat = a.category
+    is_veh = cat == VEHICLE
+    is_vru = (cat == PEDESTRIAN) | (cat == BICYCLE)
+    is_static = cat >= CONE
+
+    def nearest(mask: np.ndarray, values: np.ndarray = dist, cap: float = DIST_CAP_M) -> np.ndarray:
+        return np.minimum(np.where(mask, values, np.inf).min(-1, initial=np.inf), cap)
+
+    _put(out, "dist_vehicle", nearest(is_veh))
+    _put(out, "dist_pedestrian", nearest(cat == PEDESTRIAN))
+    _put(out, "dist_bicycle", nearest(cat == BICYCLE))
+    _put(out, "dist_static", nearest(is_static))
+    _put(out, "dist_cone", nearest(cat == CONE))
+    _put(out, "dist_construction", nearest((cat == BARRIER) | (cat == CZONE)))
+    _put(out, "collision", (sep < 0.0).any(-1).astype(np.float32))
+
+    # the ego's path ahead: a corridor bent with the path curvature (lateral of the path at
+    # distance lon ≈ κ·lon²/2)
+    kappa = ctx["curvature"][..., None]
+    ahead_lon = lon - EGO_HALF_LENGTH_M  # from the front bumper
+    lat_path = lat - kappa * np.maximum(lon, 0.0) ** 2 / 2
+    half_corr = EGO_WIDTH_M / 2 + ext_lat + CORRIDOR_MARGIN_M
+    in_corr = (np.abs(lat_path) < half_corr) & valid
+    gap_ahead = ahead_lon - ext_lon
+    ahead = in_corr & (gap_ahead > -EGO_HALF_LENGTH_M)
+
+    speed = np.hypot(a.vx, a.vy)[None]  # [1, T, A]
+    v_lon = a.vx[None] * c + a.vy[None] * s  # agent velocity in the ego frame
+    v_lat = -a.vx[None] * s + a.vy[None] * c
+    ego_v = p.speed[..., None]
+    same_dir = np.cos(dh) > 0.5  # moving roughly our way (not oncoming, not crossing)
+    lead_mask = ahead & is_veh & same_dir
+    lead_gap = np.where(lead_mask, np.maximum(gap_ahead, 0.0), np.inf)
+    lead = np.argmin(lead_gap, axis=-1)[..., None]
+    has_lead = np.isfinite(np.take_along_axis(lead_gap, lead, -1))[..., 0]
+    gap = np.where(has_lead, np.take_along_axis(lead_gap, lead, -1)[..., 0], DIST_CAP_M)
+    gap = np.minimum(gap, DIST_CAP_M)
+    lead_v = np.where(
+        has_lead,
+        np.take_along_axis(np.broadcast_to(v_lon, lead_gap.shape), lead, -1)[..., 0],
+        p.speed,
+    )
+    accel = np.broadcast_to(scene._agent_accel[None], lead_gap.shape)
+    lead_a = np.where(has_lead, np.take_along_axis(accel, lead, -1)[..., 0], 0.0)
+    _put(out, "lead_gap", gap)
+    _put(out, "lead_speed", lead_v)
+    _put(out, "lead_rel_speed", np.where(has_lead, lead_v - p.speed, 0.0))
+    _put(out, "lead_accel", lead_a)
+    _put(out, "time_headway", np.minimum(gap / np.maximum(p.speed, 0.1), TIME_CAP_S))
+    _put(out, "ttc", _ttc(lon, lat, v_lon - ego_v, v_lat, ext_lon, ext_lat, valid))
+
+    corridor_vru = in_corr & is_vru & (gap_ahead > -EGO_HALF_LENGTH_M)
+    _put(out, "vru_in_path", nearest(corridor_vru, np.maximum(gap_ahead, 0.0)))
+    _put(out, "static_in_path", nearest(ahead & is_static, np.maximum(gap_ahead, 0.0)))
+    centre_dist = np.hypot(lon, lat)
+    on_cw = np.broadcast_to(a.on_crosswalk[None], dist.shape)
+    _put(out, "vru_on_crosswalk", nearest(on_cw, dist))
+
+    # vehicles moving into the corridor ahead (cut-in)
+    toward = -np.sign(lat_path) * v_lat > 0.3
+    near_lane = (np.abs(lat_path) < half_corr + ctx["lane_width"][..., None]) & ~in_corr
+    cut = valid & is_veh & toward & near_lane & (gap_ahead > 0) & (gap_ahead < 40.0)
+    _put(out, "cut_in", nearest(cut, gap_ahead))
+    behind_gap = -lon - EGO_HALF_LENGTH_M - ext_lon
+    _put(
+        out,
+        "trailing_gap",
+        nearest(in_corr & is_veh & same_dir & (lon < 0), np.maximum(behind_gap, 0.0)),
+    )
+
+    # adjacent lanes: a band one lane width to each side
+    w = ctx["lane_width"][..., None]
+    left_band = valid & is_veh & same_dir & (lat_path > w * 0.5) & (lat_path < w * 1.5)
+    right_band = valid & is_veh & same_dir & (lat_path < -w * 0.5) & (lat_path > -w * 1.5)
+    front = lon - EGO_HALF_LENGTH_M - ext_lon
+    rear = -lon - EGO_HALF_LENGTH_M - ext_lon
+    _put(out, "left_front_gap", nearest(left_band & (lon > 0), np.maximum(front, 0.0)))
+    _put(out, "left_rear_gap", nearest(left_band & (lon <= 0), np.maximum(rear, 0.0)))
+    _put(out, "right_front_gap", nearest(right_band & (lon > 0), np.maximum(front, 0.0)))
+    _put(out, "right_rear_gap", nearest(right_band & (lon <= 0), np.maximum(rear, 0.0)))
+    slower = (left_band | right_band) & (v_lon < ego_v - 0.5) & (np.abs(lon) < 30.0)
+    pick = np.argmin(np.where(slower, np.abs(lon), np.inf), axis=-1)[..., None]
+    has = slower.any(-1)
+    rel_pos = -np.take_along_axis(lon, pick, -1)[..., 0]
+    rel_v = p.speed - np.take_along_axis(np.broadcast_to(v_lon, lon.shape), pick, -1)[..., 0]
+    _put(out, "overtake_rel_pos", np.where(has, rel_pos, -DIST_CAP_M))
+    _put(out, "overtake_rel_speed", np.where(has, rel_v, 0.0))
+
+    oncoming = valid & is_veh & (np.cos(dh) < -0.85) & (lon > 0) & (speed > 0.5)
+    _put(out, "oncoming_vehicle", nearest(oncoming, centre_dist))
+    crossing = valid & is_veh & (np.abs(np.sin(dh)) > 0.6) & (lon > 0) & (lon < 60) & toward
+    cross_t = np.abs(lat_path) / np.maximum(np.abs(v_lat), 1e-3)
+    _put(out, "crossing_vehicle_time", nearest(crossing, cross_t, TIME_CAP_S))
+    _put(out, "vehicles_near", ((centre_dist < 30.0) & valid & is_veh).sum(-1))
+    _put(out, "vrus_near", ((centre_dist < 20.0) & valid & is_vru).sum(-1))
+    _put(out, "long_vehicle_near", nearest(is_veh & (a.length > 8.0), dist))
+    fast = np.where((centre_dist < 30.0) & valid & is_veh, np.broadcast_to(speed, dist.shape), 0.0)
+    _put(out, "fast_vehicle_speed", fast.max(-1, initial=0.0))
+    lane_traffic = ahead & is_veh & same_dir & (gap_ahead < 50.0)
+    cnt = lane_traffic.sum(-1)
+    mean_v = np.where(lane_traffic, np.broadcast_to(v_lon, dist.shape), 0.0).sum(-1) / np.maximum(
+        cnt, 1
+    )
+    _put(out, "lane_traffic_speed", np.where(cnt > 0, mean_v, p.speed))
+
+
+def _ttc(
+    lon: np.ndarray,
+    lat: np.ndarray,
+    v_lon: np.ndarray,
+    v_lat: np.ndarray,
+    ext_lon: np.ndarray,
+    ext_lat: np.ndarray,
+    valid: np.ndarray,
+) -> np.ndarray:
+    """Earliest τ ≥ 0 at which the boxes overlap when both keep their velocities (ego frame,
+    headings fixed), min over agents, capped at TIME_CAP_S. Agents already overlapping give 0.
+
+    Overlap along one axis is |x + v τ| < e: an interval of τ; the boxes collide on the
+    intersection of the two axes' intervals (exact for parallel boxes).
+    """
+    e_lon = EGO_HALF_LENGTH_M + ext_lon
+    e_lat = EGO_WIDTH_M / 2 + ext_lat
+    lo1, hi1 = _overlap_interval(lon, v_lon, e_lon)
+    lo2, hi2 = _overlap_interval(lat, v_lat, e_lat)
+    start = np.maximum(np.maximum(lo1, lo2), 0.0)
+    end = np.minimum(hi1, hi2)
+    hit = valid & (start <= end)
+    return np.minimum(np.where(hit, start, np.inf).min(-1, initial=np.inf), TIME_CAP_S)
+
+
+def _overlap_interval(x: np.ndarray, v: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """τ-interval where |x + v·τ| < e (−inf/inf bounds when v ≈ 0)."""
+    still = np.abs(v) < 1e-6
+    safe_v = np.where(still, 1.0, v)
+    t1, t2 = (-e - x) / safe_v, (e - x) / safe_v
+    lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
+    inside = np.abs(x) < e
+    lo = np.where(still, np.where(inside, -np.inf, np.inf), lo)
+    hi = np.where(still, np.where(inside, np.inf, -np.inf), hi)
+    return lo, hi
+
+
+def _no_agents(p: Plans, out: np.ndarray) -> None:
+    for name in (
+        "dist_vehicle",
+        "dist_pedestrian",
+        "dist_bicycle",
+        "dist_static",
+        "dist_cone",
+        "dist_construction",
+        "lead_gap",
+        "vru_in_path",
+        "vru_on_crosswalk",
+        "static_in_path",
+        "cut_in",
+        "trailing_gap",
+        "left_front_gap",
+        "left_rear_gap",
+        "right_front_gap",
+        "right_rear_gap",
+        "oncoming_vehicle",
+        "long_vehicle_near",
+    ):
+        _put(out, name, DIST_CAP_M)
+    for name in ("ttc", "crossing_vehicle_time"):
+        _put(out, name, TIME_CAP_S)
+    _put(out, "time_headway", TIME_CAP_S)
+    _put(out, "lead_speed", p.speed)
+    _put(out, "lane_traffic_speed", p.speed)
+    _put(out, "overtake_rel_pos", -DIST_CAP_M)
+    for name in (
+        "lead_rel_speed",
+        "lead_accel",
+        "overtake_rel_speed",
+        "vehicles_near",
+        "vrus_near",
+        "fast_vehicle_speed",
+        "collision",
+    ):
+        _put(out, name, 0.0)

@@ -1,0 +1,199 @@
+"""Per-step signals on hand-made scenes with known answers (the tiny town of tests/tiny_town.py:
+an eastbound two-lane road at y ∈ [-7, 0] (paved to y = 7) into a signalised intersection at
+the origin, a crosswalk at x ∈ [12, 16] on the east leg)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from tiny_town import C_STRAIGHT_L, NAME, VERSION, X0, Y0, town_layers
+
+from etl.nuplan_map import load_map
+from etl.nuplan_map_writer import write_map
+from features.catalogue import NUM_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES, SIGNALS
+from features.geometry import MapIndex
+from features.signals import (
+    CATEGORY_CODES,
+    EGO_FRONT_M,
+    LIGHT_CODES,
+    AgentTracks,
+    Plans,
+    Scene,
+    footprint_corners,
+    signals_for,
+)
+
+T, DT = 80, 0.05
+TIME = np.arange(T) * DT
+
+
+@pytest.fixture(scope="module")
+def index(tmp_path_factory: pytest.TempPathFactory) -> MapIndex:
+    root: Path = tmp_path_factory.mktemp("maps")
+    write_map(root, NAME, VERSION, town_layers())
+    return MapIndex.of(load_map(root, NAME))
+
+
+def plan(x: np.ndarray, y: np.ndarray, dt: float = DT) -> Plans:
+    """A plan through local points (heading and speed from the path)."""
+    gx, gy = X0 + x, Y0 + y
+    heading = np.arctan2(np.gradient(gy), np.gradient(gx))
+    speed = np.hypot(np.gradient(gx, dt), np.gradient(gy, dt))
+    return Plans(gx[None], gy[None], heading[None], speed[None], np.gradient(speed, dt)[None])
+
+
+def agents(*tracks: tuple[str, np.ndarray, np.ndarray, float, float, float]) -> AgentTracks:
+    """Tracks (category, x [T], y [T] local, heading, length, width)."""
+    xs = np.stack([X0 + t[1] for t in tracks], 1)
+    ys = np.stack([Y0 + t[2] for t in tracks], 1)
+    head = np.stack([np.full(T, t[3]) for t in tracks], 1)
+    vx, vy = np.gradient(xs, DT, axis=0), np.gradient(ys, DT, axis=0)
+    return AgentTracks(
+        xs,
+        ys,
+        head,
+        vx,
+        vy,
+        np.ones(xs.shape, bool),
+        np.array([t[4] for t in tracks]),
+        np.array([t[5] for t in tracks]),
+        np.array([CATEGORY_CODES[t[0]] for t in tracks]),
+    )
+
+
+def channel(sig: np.ndarray, name: str) -> np.ndarray:
+    return sig[0, :, SIGNAL_INDEX[name]]
+
+
+def test_catalogue_shape_and_finite_output(index: MapIndex) -> None:
+    sc = Scene(index, AgentTracks.empty(T), DT)
+    sig = signals_for(sc, plan(-55 + 5 * TIME, np.full(T, -1.75)))
+    assert sig.shape == (1, T, NUM_SIGNALS) == (1, T, len(SIGNALS)) and sig.dtype == np.float32
+    assert np.isfinite(sig).all()
+    assert len(SIGNAL_NAMES) >= 40
+
+
+def test_plan_leaving_the_road_has_negative_margin_at_the_right_steps(index: MapIndex) -> None:
+    # along the left lane, then a drift to the north across the paved edge at y = 7
+    x = -55 + 6 * TIME
+    y = -1.75 + 12 * np.clip((TIME - 1.5) / 2.0, 0, 1) ** 2
+    p = plan(x, y)
+    sig = signals_for(Scene(index, AgentTracks.empty(T), DT), p)
+    margin = channel(sig, "drivable_margin")
+    # reference: shapely, exact, on the footprint corners
+    road = shapely.union_all(
+        [
+            shapely.box(X0 - 60, Y0 - 7, X0 - 10, Y0 + 7),
+            shapely.box(X0 - 10, Y0 - 10, X0 + 10, Y0 + 10),
+        ]
+    )
+    corners = footprint_corners(p)[0]
+    inside = np.array([all(road.covers(shapely.Point(c)) for c in cs) for cs in corners])
+    assert (margin[:20] > 0.5).all()
+    assert ((margin < 0) == ~inside).all()
+    assert margin[-1] < -3.0  # well off the road at the end
+    # exact value on a straight stretch: 7 − (y + half width) at the first off-road step
+    k = int(np.argmax(~inside))
+    ref = min(
+        float(shapely.distance(road.exterior, shapely.Point(c)))
+        for c in corners[k]
+        if not road.covers(shapely.Point(c))
+    )
+    assert margin[k] == pytest.approx(-ref, abs=1e-4)
+
+
+def test_braking_lead_gives_the_constant_velocity_ttc(index: MapIndex) -> None:
+    ego_x = -58 + 10 * TIME  # 10 m/s in the left lane
+    lead_v = np.maximum(10 - 4 * TIME, 0)  # brakes at 4 m/s² from 10 m/s
+    lead_x = -58 + 45 + np.concatenate([[0], np.cumsum((lead_v[1:] + lead_v[:-1]) / 2 * DT)])
+    sc = Scene(index, agents(("vehicle", lead_x, np.full(T, -1.75), 0.0, 4.6, 1.9)), DT)
+    sig = signals_for(sc, plan(ego_x, np.full(T, -1.75)))
+    gap = lead_x - 2.3 - (ego_x + EGO_FRONT_M)  # bumper to bumper
+    v_lead = np.gradient(lead_x, DT)
+    closing = np.gradient(ego_x, DT) - v_lead
+    expected = np.where(closing > 1e-6, gap / np.where(closing > 1e-6, closing, 1), np.inf)
+    expected = np.minimum(expected, 10.0)
+    np.testing.assert_allclose(channel(sig, "lead_gap"), gap, atol=1e-3)
+    np.testing.assert_allclose(channel(sig, "ttc"), expected, rtol=1e-3, atol=1e-3)
+    assert channel(sig, "ttc")[40] < channel(sig, "ttc")[10]  # gets worse as the lead brakes
+    np.testing.assert_allclose(channel(sig, "lead_speed"), v_lead, atol=1e-3)
+
+
+def test_red_light_ahead_shows_in_the_light_channel(index: MapIndex) -> None:
+    node = index.map.node_of(C_STRAIGHT_L, connector=True)
+    ego_x = -50 + 5 * TIME
+    red = np.full(T, LIGHT_CODES["red"], np.int8)
+    red[60:] = LIGHT_CODES["green"]
+    sc = Scene(index, AgentTracks.empty(T), DT, lights={int(node): red})
+    sig = signals_for(sc, plan(ego_x, np.full(T, -1.75)))
+    assert (channel(sig, "light_red")[:60] == 1).all() and (
+        channel(sig, "light_red")[60:] == 0
+    ).all()
+    assert (channel(sig, "light_green")[60:] == 1).all()
+    # the stop line (a polygon at x ∈ [-12, -11]) is reached by the front bumper at x = -12
+    np.testing.assert_allclose(
+        channel(sig, "stop_line_ahead"), -12 - (ego_x + EGO_FRONT_M), atol=1e-3
+    )
+    # the right lane's straight connector has no light in this scene: no red there
+    sig_r = signals_for(sc, plan(ego_x, np.full(T, -5.25)))
+    assert (channel(sig_r, "light_red") == 0).all()
+
+
+def test_pedestrian_on_the_crosswalk_ahead_is_a_vru_in_path(index: MapIndex) -> None:
+    ego_x = 12 - 30 + 4 * TIME  # approaching the crosswalk on the east leg
+    ped = ("pedestrian", np.full(T, 14.0), np.linspace(-6.0, -1.0, T), np.pi / 2, 0.6, 0.6)
+    sc = Scene(index, agents(ped), DT)
+    sig = signals_for(sc, plan(ego_x, np.full(T, -1.75)))
+    vru = channel(sig, "vru_in_path")
+    # in the ego's corridor (|y + 1.75| < half widths + margin) the distance is to its box
+    ped_y = np.linspace(-6.0, -1.0, T)
+    in_corr = np.abs(ped_y + 1.75) < 2.297 / 2 + 0.3 + 0.3
+    np.testing.assert_allclose(vru[in_corr], 14 - 0.3 - (ego_x[in_corr] + EGO_FRONT_M), atol=1e-3)
+    assert (vru[~in_corr] == 100.0).all()
+    assert (channel(sig, "vru_on_crosswalk") < 100).all()  # it stands on the crosswalk
+    assert channel(sig, "dist_pedestrian").min() > 0 and channel(sig, "collision").max() == 0
+
+
+def test_collision_flag_and_distances(index: MapIndex) -> None:
+    ego_x = -50 + 5 * TIME
+    car = ("vehicle", -50 + 5 * TIME + 2.0, np.full(T, -1.75), 0.0, 4.6, 1.9)  # overlapping
+    cone = ("traffic_cone", np.full(T, -30.0), np.full(T, -4.0), 0.0, 0.4, 0.4)
+    sig = signals_for(Scene(index, agents(car, cone), DT), plan(ego_x, np.full(T, -1.75)))
+    assert (channel(sig, "collision") == 1).all() and (channel(sig, "dist_vehicle") == 0).all()
+    # the cone: lateral gap from the ego's right side (y = -1.75 - 1.1485) to the cone (y + 0.2)
+    d = channel(sig, "dist_cone")
+    assert d.min() == pytest.approx((-1.75 - 2.297 / 2) - (-4.0 + 0.2), abs=1e-3)
+
+
+def test_many_plans_are_scored_together_and_match_one_by_one(index: MapIndex) -> None:
+    rng = np.random.default_rng(0)
+    lead = ("vehicle", -30 + 8 * TIME, np.full(T, -1.75), 0.0, 4.6, 1.9)
+    sc = Scene(index, agents(lead), DT)
+    ps = [
+        plan(-55 + v * TIME, np.full(T, -1.75) + off)
+        for v, off in zip(rng.uniform(2, 12, 6), rng.uniform(-3, 1, 6), strict=True)
+    ]
+    stacked = Plans(
+        *(
+            np.concatenate([getattr(p, f) for p in ps])
+            for f in ("x", "y", "heading", "speed", "accel")
+        )
+    )
+    together = signals_for(sc, stacked)
+    alone = np.concatenate([signals_for(sc, p) for p in ps])
+    np.testing.assert_array_equal(together, alone)
+
+
+def test_bad_plan_input_is_rejected_clearly(index: MapIndex) -> None:
+    sc = Scene(index, AgentTracks.empty(T), DT)
+    with pytest.raises(ValueError, match=r"\[N, T, 3\]"):
+        signals_for(sc, np.zeros((T, 3)))
+    bad = np.zeros((1, T, 3))
+    bad[0, 5, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        signals_for(sc, bad)
+    with pytest.raises(ValueError, match="steps"):
+        signals_for(sc, np.zeros((1, T - 1, 3)))
