@@ -13,4 +13,25 @@ stages:
     params:
       - synth
     outs:
-      - data/synth
+      - data/synth/logs
+      - data/synth/maps
+      - data/synth/synth_manifest.json
+  etl:
+    cmd: python -m pipeline etl
+    deps:
+      - data/synth/logs
+      - data/synth/maps
+      - etl/nuplan_db.py
+      - etl/nuplan_map.py
+      - etl/scenarios.py
+      - features/catalogue.py
+      - features/geometry.py
+      - features/signals.py
+      - features/scenes.py
+      - features/tensors.py
+      - features/predicates.py
+    params:
+      - etl
+      - scenarios
+    outs:
+      - data/predicates

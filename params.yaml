@@ -11,12 +11,20 @@ paths:
   mlflow_db: mlflow.db         # MLflow sqlite backend (made absolute at run time)
 
 synth:
-  logs: 12                     # number of logs; × scale
+  logs: 20                     # number of logs; × scale
   seed: 0
   duration_s: 120.0            # recorded seconds per log (20 Hz)
   locations: [us-nv-las-vegas-strip, us-pa-pittsburgh-hazelwood]
   scale: 1.0                   # --scale for benchmark-sized data
   workers: 2                   # spawn-based worker processes
+
+etl:
+  window_steps: 80             # 4 s at 20 Hz (DESIGN §3)
+  hz: 20.0
+  stride: 4                    # within a run of tagged frames, every 4th frame starts a window
+  split: {train: 0.7, val: 0.15, test: 0.15}   # by log, never by window
+  seed: 0
+  workers: 2                   # spawn-based process pool
 
 scenarios:
   # nuPlan scenario_tag.type → the 9 scenario types (DESIGN §3). Version the table when it changes.
@@ -42,3 +50,45 @@ scenarios:
                  high_magnitude_speed, low_magnitude_speed, medium_magnitude_speed,
                  behind_long_vehicle, near_high_speed_vehicle, near_long_vehicle,
                  near_multiple_vehicles]
+
+predicates:
+  # per scenario type: which condition predicates to use (all 20 actions are always used);
+  # names from features/predicates.py (`flora`'s manifest lists them with formulas and θ)
+  conditions:
+    change_lane: [LeftLaneAvailable, RightLaneAvailable, CanChangeLaneLeft, CanChangeLaneRight,
+                  VehicleLeftFront, VehicleLeftRear, VehicleRightFront, VehicleRightRear,
+                  LeadVehicle, LeadClose, LeadSlower, TrailingClose, CutIn, OnRoute,
+                  RouteTurnsLeft, RouteTurnsRight, HighSpeedLimit, EgoFast, NarrowLane,
+                  InIntersection]
+    following: [LeadVehicle, LeadClose, LeadSlower, LeadStopped, LeadBraking, CutIn, TrailingClose,
+                StalledTraffic, CanCruise, CanDecelerateNormal, EgoStopped, EgoSlow, EgoFast,
+                EgoOverSpeed, HighSpeedLimit, LowSpeedLimit, TrafficLightRed, NearStopLine,
+                ApproachingIntersection, LaneCurvatureHigh]
+    near_static: [StaticObstacleAhead, StaticObstacleInLane, ConstructionZoneNear, TrafficConeNear,
+                  DrivableMarginSmall, NarrowLane, LeftLaneAvailable, RightLaneAvailable,
+                  CanChangeLaneLeft, CanChangeLaneRight, LeadVehicle, LeadClose, OncomingVehicle,
+                  EgoSlow, EgoStopped, PedestrianNear]
+    near_vru: [PedestrianNear, BikeNear, VRUCrossing, VRUInPath, MultipleVRUs, VRUInCrosswalk,
+               OnCrosswalk, CrosswalkAhead, InIntersection, InCarpark, TrafficLightRed,
+               TrafficLightGreen, LeadVehicle, LeadClose, EgoStopped, EgoSlow,
+               DrivableMarginSmall]
+    turn: [RouteTurnsLeft, RouteTurnsRight, RouteStraight, InIntersection, ApproachingIntersection,
+           LaneCurvatureHigh, TrafficLightRed, TrafficLightYellow, TrafficLightGreen,
+           StopSignAhead, OncomingVehicle, CrossingVehicle, PedestrianNear, VRUCrossing,
+           OnCrosswalk, CrosswalkAhead, LeadVehicle, LeadClose, EgoFast, EgoSlow]
+    stopping: [TrafficLightRed, TrafficLightYellow, TrafficLightGreen, NearStopLine, AtStopLine,
+               StopSignAhead, ApproachingIntersection, CanStop, CanDecelerateNormal, LeadVehicle,
+               LeadClose, LeadStopped, LeadBraking, StalledTraffic, VRUCrossing, VRUInPath,
+               EgoStopped, EgoSlow, EgoFast, NearRouteEnd]
+    starting: [TrafficLightRed, TrafficLightYellow, TrafficLightGreen, AtStopLine, StopSignAhead,
+               CanStart, CanCruise, LeadVehicle, LeadClose, LeadStopped, StalledTraffic, EgoStopped,
+               EgoSlow, InIntersection, VRUInPath, PedestrianNear, CrossingVehicle, OnRoute]
+    stationary: [EgoStopped, TrafficLightRed, TrafficLightGreen, AtStopLine, StopSignAhead,
+                 LeadVehicle, LeadClose, LeadStopped, StalledTraffic, CanStart, TrailingClose,
+                 VRUInPath, PedestrianNear, InCarpark, OnPickupDropoff, NearRouteEnd]
+    traversing: [InIntersection, ApproachingIntersection, TrafficLightRed, TrafficLightGreen,
+                 OnCrosswalk, CrosswalkAhead, InCarpark, OnPickupDropoff, NarrowLane,
+                 HighSpeedLimit, CrossingVehicle, OncomingVehicle, LongVehicleNear,
+                 HighSpeedVehicleNear, MultipleVehiclesNear, LeadVehicle, LeadClose, EgoFast,
+                 EgoSlow, PedestrianNear]
+  all_types: all            # the "all types" model uses all 63

@@ -308,7 +308,9 @@ def detect_tags(net: RoadNetwork, sim: SimResult) -> list[tuple[int, str, int]]:
     )
     dur = int(sim.params.lc_duration_s / DT)
     for e in lc_start:
-        lo, hi = max(0, e - (HORIZON - dur) - 10), min(n, e + dur // 3)
+        # windows that contain the moment the ego crosses into the new lane (mid-change)
+        mid = e + dur // 2
+        lo, hi = max(0, mid - HORIZON + 10), max(0, min(n, mid - 10))
         m = np.zeros(n, bool)
         m[lo:hi] = True
         m &= valid

@@ -957,11 +957,14 @@ class Simulation:
                 and lane.curvature[(lane.s >= veh.s) & (lane.s <= reach)].max(initial=0) > 0.01
             ):
                 continue  # no lane changes in a bend at speed
+            # drivers also move over without a pressing reason now and then (to prepare a
+            # later turn, to leave a busy lane): the ego about every 12 s on multi-lane roads
+            whim = veh.is_ego and discretionary and self.rng.random() < 0.5 / 12.0
             for target in options:
                 if target is None or target < 0:
                     continue
                 ok, gain = self._lc_safe(veh, self.lanes[target])
-                if ok and (not discretionary or gain > 0.5):
+                if ok and (not discretionary or gain > 0.5 or (whim and gain > -0.3)):
                     self._start_lane_change(veh, self.lanes[target])
                     break
 

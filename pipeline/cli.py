@@ -125,23 +125,82 @@ def synth(
     )
 
 
+@app.command()
+def etl(
+    logs: Annotated[
+        Path | None, typer.Option(help="Dir of nuPlan *.db logs (default: paths.logs).")
+    ] = None,
+    maps: Annotated[
+        Path | None, typer.Option(help="nuPlan maps root (default: paths.maps).")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Predicate tensors dir (default: paths.predicates).")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes (default: etl.workers).")
+    ] = None,
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Cut scenario windows from nuPlan logs and write Parquet predicate tensors + manifest.json."""
+    from features import tensors
+
+    cfg = _config(params, overrides)
+    try:
+        manifest = tensors.run(cfg, logs_dir=logs, maps_dir=maps, out_dir=out, workers=workers)
+    except (FileNotFoundError, ValueError) as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    splits = sorted({s for v in manifest["counts"].values() for s in v})
+    table = Table(title="windows per scenario type and split")
+    table.add_column("scenario type")
+    for sp in splits:
+        table.add_column(sp, justify="right")
+    table.add_column("total", justify="right")
+    for typ, per in manifest["counts"].items():
+        table.add_row(typ, *(str(per.get(sp, 0)) for sp in splits), str(sum(per.values())))
+    console.print(table)
+    console.print(
+        f"{len(manifest['logs'])} logs used, {len(manifest['skipped_logs'])} skipped; "
+        f"{sum(manifest['unmapped_tags'].values())} tagged frames with unmapped tags"
+    )
+    for name, reason in manifest["skipped_logs"].items():
+        err_console.print(f"[yellow]skipped[/yellow] {escape(name)}: {escape(reason)}")
+
+
 @logs_app.command("info")
 def logs_info(
-    db: Annotated[Path, typer.Argument(help="A nuPlan log database (.db).")],
+    dbs: Annotated[list[Path], typer.Argument(help="One or more nuPlan log databases (.db).")],
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
-    """Summarise one log: map, frames, frame rate, window readiness, scenes, tags, agents."""
+    """Summarise logs: map, frames, frame rate, window readiness, scenes, tags, agents.
+
+    With several logs, a bad one is reported and skipped; the exit code is 1 if any failed.
+    """
     from etl.errors import FloraInputError
     from etl.nuplan_db import read_log, summarize  # lazy: keeps `flora --help` fast
 
-    try:
-        info = summarize(read_log(db))
-    except FloraInputError as exc:
-        err_console.print(f"[red]error:[/red] {escape(str(exc))}", soft_wrap=True)
-        raise typer.Exit(1) from exc
-    if as_json:
-        typer.echo(json.dumps(info, indent=2))
-        return
+    infos, failed = [], 0
+    for db in dbs:
+        try:
+            info = summarize(read_log(db))
+        except FloraInputError as exc:
+            err_console.print(f"[red]error:[/red] {escape(str(exc))}", soft_wrap=True)
+            failed += 1
+            continue
+        if as_json:
+            infos.append(info)
+        else:
+            _print_log_info(info)
+    if as_json and infos:
+        typer.echo(json.dumps(infos[0] if len(dbs) == 1 else infos, indent=2))
+    if len(dbs) > 1:
+        err_console.print(f"{len(dbs) - failed} log(s) read, {failed} skipped")
+    if failed:
+        raise typer.Exit(1)
+
+
+def _print_log_info(info: dict) -> None:
     ready = info["window_readiness"]
     rate = info["frame_rate_hz"]
     table = Table(title=f"nuPlan log {escape(info['file'])}", show_header=False)

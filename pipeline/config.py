@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -47,6 +47,19 @@ class SynthConfig(_Section):
     workers: int = Field(2, ge=1)
 
 
+class EtlConfig(_Section):
+    """Scenario windows and predicate tensors (`flora etl`)."""
+
+    window_steps: int = Field(80, ge=2, description="steps per window (4 s at 20 Hz)")
+    hz: float = Field(20.0, gt=0)
+    stride: int = Field(
+        4, ge=1, description="every stride-th frame of a tagged run starts a window"
+    )
+    split: dict[str, float] = {"train": 0.7, "val": 0.15, "test": 0.15}
+    seed: int = 0
+    workers: int = Field(2, ge=1)
+
+
 class ScenarioRule(_Section):
     type: str
     contains: list[str]
@@ -81,12 +94,24 @@ class ScenariosConfig(_Section):
         return None
 
 
+class PredicatesConfig(_Section):
+    """Which condition predicates each scenario type's model uses (all 20 actions always are).
+
+    Names are checked against the catalogue by `features.predicates.predicate_names`.
+    """
+
+    conditions: dict[str, list[str]] = {}
+    all_types: Literal["all"] | list[str] = "all"
+
+
 class FloraConfig(_Section):
     """The whole pipeline's configuration (params.yaml)."""
 
     paths: PathsConfig = PathsConfig()
     synth: SynthConfig = SynthConfig()
     scenarios: ScenariosConfig = ScenariosConfig()
+    etl: EtlConfig = EtlConfig()
+    predicates: PredicatesConfig = PredicatesConfig()
     root: Path = Field(Path("."), exclude=True, description="directory of params.yaml")
 
     def path(self, name: str) -> Path:
