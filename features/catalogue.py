@@ -27,7 +27,7 @@ class Signal:
 DIST_CAP_M = 100.0
 TIME_CAP_S = 10.0
 MARGIN_CAP_M = 5.0
-REGION_CAP_M = 20.0  # signed distances to intersections, crosswalks, carparks
+REGION_CAP_M = 10.0  # signed distances to intersections, crosswalks, carparks
 
 SIGNALS: tuple[Signal, ...] = (
     # ---------------------------------------------------------------- ego kinematics

@@ -482,8 +482,8 @@ _ROAD_AND_ROUTE = (
        {"heading_error": 3.0}, {"heading_error": 0.1},
        "The ego heads against its lane: |heading error| at least θ (π/2)."),
     _p("OnPickupDropoff", COND, ENV, 0.5, ge("in_carpark", "dist", coef=-1.0),
-       [th("dist", 5.0, 0.0, 20.0, "m")],
-       {"in_carpark": -2.0}, {"in_carpark": -30.0},
+       [th("dist", 5.0, 0.0, 9.0, "m")],  # in_carpark saturates at -10 m (REGION_CAP_M)
+       {"in_carpark": -2.0}, {"in_carpark": -10.0},
        "Approximation (no pick-up/drop-off channel in the catalogue): the footprint is in or "
        "within θ of a carpark area, where nuPlan's pick-up/drop-off zones lie."),
     _p("NearRouteEnd", COND, EFF, 0.1, le("route_end_ahead", "dist"),

@@ -30,6 +30,7 @@ from features.geometry import MapIndex
 EGO_FRONT_M, EGO_REAR_M, EGO_WIDTH_M = 4.049, 1.127, 2.297
 EGO_HALF_LENGTH_M = (EGO_FRONT_M + EGO_REAR_M) / 2
 EGO_CENTRE_OFFSET_M = (EGO_FRONT_M - EGO_REAR_M) / 2  # box centre ahead of the rear axle
+FOOTPRINT_HALF_DIAGONAL_M = float(np.hypot(EGO_HALF_LENGTH_M, EGO_WIDTH_M / 2))
 
 # Agent category codes used in `AgentTracks.category`
 CATEGORY_CODES: dict[str, int] = {
@@ -117,7 +118,27 @@ class Scene:
         speed = np.hypot(a.vx, a.vy)
         self._agent_accel = (
             np.gradient(speed, self.dt_s, axis=0) if a.num_steps > 1 else np.zeros_like(speed)
+        ).astype(np.float32)
+        # plan-independent agent quantities, shared by every call on this scene
+        f32 = np.float32
+        self.agent_speed = speed.astype(f32)
+        self.agent_vx, self.agent_vy = a.vx.astype(f32), a.vy.astype(f32)
+        self.agent_cos, self.agent_sin = (
+            np.cos(a.heading).astype(f32),
+            np.sin(a.heading).astype(f32),
         )
+        self.agent_half_length = (a.length / 2).astype(f32)
+        self.agent_half_width = (a.width / 2).astype(f32)
+        cat = a.category
+        self.agent_columns = {
+            "vehicle": np.flatnonzero(cat == VEHICLE),
+            "pedestrian": np.flatnonzero(cat == PEDESTRIAN),
+            "bicycle": np.flatnonzero(cat == BICYCLE),
+            "vru": np.flatnonzero((cat == PEDESTRIAN) | (cat == BICYCLE)),
+            "static": np.flatnonzero(cat >= CONE),
+            "cone": np.flatnonzero(cat == CONE),
+            "construction": np.flatnonzero((cat == BARRIER) | (cat == CZONE)),
+        }
         self._light_table = self._build_light_table()
 
     def _build_light_table(self) -> tuple[np.ndarray, np.ndarray]:
@@ -272,18 +293,23 @@ def _map_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
     _put(out, "speed_limit", limit)
     _put(out, "speed_over_limit", p.speed - limit)
 
-    # region signed distances of the footprint (largest over corners and centre: + if any part in)
-    pts = np.concatenate(
-        [corners.reshape(n, t, 4, 2), np.stack([ctx["cx"], ctx["cy"]], -1)[:, :, None]], axis=2
-    ).reshape(-1, 2)
+    # region signed distances of the footprint: the largest over its corners and centre (+ if
+    # any part is in). The centre is queried first; corners only where the footprint can reach
+    # the region (|d_centre| < the footprint's half-diagonal): far away, the corners cannot
+    # change the sign and their maximum lies within that margin of the centre's value.
+    centre = np.stack([ctx["cx"], ctx["cy"]], -1).reshape(-1, 2)
+    corner_pts = corners.reshape(-1, 4, 2)
     for name, region in (
         ("in_intersection", "intersections"),
         ("in_crosswalk", "crosswalks"),
         ("in_carpark", "carpark_areas"),
     ):
-        cap = REGION_CAP_M
-        d = idx.signed_distance(region, pts, cap=cap).reshape(n, t, 5).max(-1)
-        _put(out, name, d)
+        d = idx.signed_distance(region, centre, cap=REGION_CAP_M)
+        near = np.flatnonzero(np.abs(d) < FOOTPRINT_HALF_DIAGONAL_M + 0.5)
+        if len(near):
+            dc = idx.signed_distance(region, corner_pts[near].reshape(-1, 2), cap=REGION_CAP_M)
+            d[near] = np.maximum(d[near], dc.reshape(-1, 4).max(-1))
+        _put(out, name, d.reshape(n, t))
 
     flat_node, flat_s = fix.node, fix.s
     ahead = {
@@ -354,139 +380,153 @@ def lateral_from_start(
 # ------------------------------------------------------------------------------ ego vs agents
 
 
+def _masked_min(values: np.ndarray, mask: np.ndarray, cap: float) -> np.ndarray:
+    """min over the last axis where ``mask`` (``cap`` when nothing / above cap)."""
+    if values.shape[-1] == 0:
+        return np.full(values.shape[:-1], cap, np.float32)
+    return np.minimum(np.min(values, axis=-1, where=mask, initial=np.inf), cap)
+
+
 def _agent_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
     a = scene.agents
-    n, t = p.shape
     if a.num_agents == 0:
         _no_agents(p, out)
         return
-    c, s = ctx["cos"][..., None], ctx["sin"][..., None]  # [N, T, 1]
-    dx = a.x[None] - ctx["cx"][..., None]  # [N, T, A]
-    dy = a.y[None] - ctx["cy"][..., None]
+    cols = scene.agent_columns
+    # relative geometry in float32 (positions are differenced in float64 first: UTM coordinates)
+    f32 = np.float32
+    c, s = ctx["cos"][..., None].astype(f32), ctx["sin"][..., None].astype(f32)  # [N, T, 1]
+    dx = (a.x[None] - ctx["cx"][..., None]).astype(f32)  # [N, T, A]
+    dy = (a.y[None] - ctx["cy"][..., None]).astype(f32)
     lon = dx * c + dy * s  # agent centre in the ego frame (from the footprint centre)
-    lat = -dx * s + dy * c
-    dh = _wrap(a.heading[None] - p.heading[..., None])
-    cdh, sdh = np.abs(np.cos(dh)), np.abs(np.sin(dh))
-    hl, hw = a.length / 2, a.width / 2  # [A]
+    lat = dy * c - dx * s
+    ca, sa = scene.agent_cos[None], scene.agent_sin[None]  # [1, T, A]
+    cos_dh = ca * c + sa * s  # relative heading without trigonometry on [N, T, A]
+    sin_dh = sa * c - ca * s
+    cdh, sdh = np.abs(cos_dh), np.abs(sin_dh)
+    hl, hw = scene.agent_half_length, scene.agent_half_width  # [A]
     ext_lon = hl * cdh + hw * sdh  # agent half-extent along the ego axes
     ext_lat = hl * sdh + hw * cdh
-    # separating-axis distance of the two boxes (ego axes and agent axes)
-    sep_ego = np.maximum(
+    # separating-axis distance of the two boxes (ego axes, then agent axes)
+    sep = np.maximum(
         np.abs(lon) - EGO_HALF_LENGTH_M - ext_lon, np.abs(lat) - EGO_WIDTH_M / 2 - ext_lat
     )
-    a_lon = lon * np.cos(dh) + lat * np.sin(dh)  # ego centre seen from the agent (sign irrelevant)
-    a_lat = -lon * np.sin(dh) + lat * np.cos(dh)
     e_ext_lon = EGO_HALF_LENGTH_M * cdh + EGO_WIDTH_M / 2 * sdh
     e_ext_lat = EGO_HALF_LENGTH_M * sdh + EGO_WIDTH_M / 2 * cdh
-    sep_agent = np.maximum(np.abs(a_lon) - hl - e_ext_lon, np.abs(a_lat) - hw - e_ext_lat)
-    sep = np.maximum(sep_ego, sep_agent)
+    np.maximum(sep, np.abs(lon * cos_dh + lat * sin_dh) - hl - e_ext_lon, out=sep)
+    np.maximum(sep, np.abs(lat * cos_dh - lon * sin_dh) - hw - e_ext_lat, out=sep)
     valid = np.broadcast_to(a.valid[None], sep.shape)
-    sep = np.where(valid, sep, np.inf)
-    dist = np.maximum(sep, 0.0)
-    cat = a.category
-    is_veh = cat == VEHICLE
-    is_vru = (cat == PEDESTRIAN) | (cat == BICYCLE)
-    is_static = cat >= CONE
-
-    def nearest(mask: np.ndarray, values: np.ndarray = dist, cap: float = DIST_CAP_M) -> np.ndarray:
-        return np.minimum(np.where(mask, values, np.inf).min(-1, initial=np.inf), cap)
-
-    _put(out, "dist_vehicle", nearest(is_veh))
-    _put(out, "dist_pedestrian", nearest(cat == PEDESTRIAN))
-    _put(out, "dist_bicycle", nearest(cat == BICYCLE))
-    _put(out, "dist_static", nearest(is_static))
-    _put(out, "dist_cone", nearest(cat == CONE))
-    _put(out, "dist_construction", nearest((cat == BARRIER) | (cat == CZONE)))
-    _put(out, "collision", (sep < 0.0).any(-1).astype(np.float32))
+    dist = np.where(valid, np.maximum(sep, 0.0), np.inf)
+    _put(out, "collision", ((sep < 0.0) & valid).any(-1))
+    for name, idx in (
+        ("dist_vehicle", cols["vehicle"]),
+        ("dist_pedestrian", cols["pedestrian"]),
+        ("dist_bicycle", cols["bicycle"]),
+        ("dist_static", cols["static"]),
+        ("dist_cone", cols["cone"]),
+        ("dist_construction", cols["construction"]),
+    ):
+        _put(out, name, np.minimum(dist[..., idx].min(-1, initial=np.inf), DIST_CAP_M))
 
     # the ego's path ahead: a corridor bent with the path curvature (lateral of the path at
     # distance lon ≈ κ·lon²/2)
-    kappa = ctx["curvature"][..., None]
-    ahead_lon = lon - EGO_HALF_LENGTH_M  # from the front bumper
+    kappa = ctx["curvature"][..., None].astype(f32)
     lat_path = lat - kappa * np.maximum(lon, 0.0) ** 2 / 2
-    half_corr = EGO_WIDTH_M / 2 + ext_lat + CORRIDOR_MARGIN_M
-    in_corr = (np.abs(lat_path) < half_corr) & valid
-    gap_ahead = ahead_lon - ext_lon
+    in_corr = (np.abs(lat_path) < EGO_WIDTH_M / 2 + CORRIDOR_MARGIN_M + ext_lat) & valid
+    gap_ahead = lon - EGO_HALF_LENGTH_M - ext_lon  # from the front bumper
     ahead = in_corr & (gap_ahead > -EGO_HALF_LENGTH_M)
-
-    speed = np.hypot(a.vx, a.vy)[None]  # [1, T, A]
-    v_lon = a.vx[None] * c + a.vy[None] * s  # agent velocity in the ego frame
-    v_lat = -a.vx[None] * s + a.vy[None] * c
+    gap0 = np.maximum(gap_ahead, 0.0)
+    v_lon = scene.agent_vx[None] * c + scene.agent_vy[None] * s  # agent velocity, ego frame
+    v_lat = scene.agent_vy[None] * c - scene.agent_vx[None] * s
     ego_v = p.speed[..., None]
-    same_dir = np.cos(dh) > 0.5  # moving roughly our way (not oncoming, not crossing)
-    lead_mask = ahead & is_veh & same_dir
-    lead_gap = np.where(lead_mask, np.maximum(gap_ahead, 0.0), np.inf)
-    lead = np.argmin(lead_gap, axis=-1)[..., None]
-    has_lead = np.isfinite(np.take_along_axis(lead_gap, lead, -1))[..., 0]
-    gap = np.where(has_lead, np.take_along_axis(lead_gap, lead, -1)[..., 0], DIST_CAP_M)
-    gap = np.minimum(gap, DIST_CAP_M)
-    lead_v = np.where(
-        has_lead,
-        np.take_along_axis(np.broadcast_to(v_lon, lead_gap.shape), lead, -1)[..., 0],
-        p.speed,
+    _put(out, "ttc", _ttc(lon, lat, v_lon - ego_v, v_lat, ext_lon, ext_lat, valid))
+    vru, st = cols["vru"], cols["static"]
+    _put(out, "vru_in_path", _masked_min(gap0[..., vru], ahead[..., vru], DIST_CAP_M))
+    _put(out, "static_in_path", _masked_min(gap0[..., st], ahead[..., st], DIST_CAP_M))
+    ped = cols["pedestrian"]
+    on_cw = np.broadcast_to(a.on_crosswalk[None][..., ped], dist[..., ped].shape)
+    _put(out, "vru_on_crosswalk", _masked_min(dist[..., ped], on_cw, DIST_CAP_M))
+
+    # ---- vehicles only from here: work on their columns
+    v = cols["vehicle"]
+    lon, lat, lat_path = lon[..., v], lat[..., v], lat_path[..., v]
+    cos_dh, sin_dh = cos_dh[..., v], sin_dh[..., v]
+    ext_lon, valid_v = ext_lon[..., v], valid[..., v]
+    in_corr, ahead, gap_ahead, gap0 = (
+        in_corr[..., v],
+        ahead[..., v],
+        gap_ahead[..., v],
+        gap0[..., v],
     )
-    accel = np.broadcast_to(scene._agent_accel[None], lead_gap.shape)
-    lead_a = np.where(has_lead, np.take_along_axis(accel, lead, -1)[..., 0], 0.0)
+    v_lon, v_lat, dist = v_lon[..., v], v_lat[..., v], dist[..., v]
+    speed = scene.agent_speed[None][..., v]
+    same_dir = cos_dh > 0.5  # moving roughly our way (not oncoming, not crossing)
+    lead_gap = np.where(ahead & same_dir, gap0, np.inf)
+    lead = np.argmin(lead_gap, axis=-1)[..., None] if lead_gap.shape[-1] else None
+    if lead is not None:
+        gap = np.take_along_axis(lead_gap, lead, -1)[..., 0]
+        has_lead = np.isfinite(gap)
+        lead_v = np.take_along_axis(v_lon, lead, -1)[..., 0]
+        accel = np.broadcast_to(scene._agent_accel[None][..., v], lead_gap.shape)
+        lead_a = np.take_along_axis(accel, lead, -1)[..., 0]
+    else:
+        gap = np.full(p.shape, np.inf)
+        has_lead = np.zeros(p.shape, bool)
+        lead_v = lead_a = np.zeros(p.shape)
+    gap = np.where(has_lead, np.minimum(gap, DIST_CAP_M), DIST_CAP_M)
+    lead_v = np.where(has_lead, lead_v, p.speed)
     _put(out, "lead_gap", gap)
     _put(out, "lead_speed", lead_v)
     _put(out, "lead_rel_speed", np.where(has_lead, lead_v - p.speed, 0.0))
-    _put(out, "lead_accel", lead_a)
+    _put(out, "lead_accel", np.where(has_lead, lead_a, 0.0))
     _put(out, "time_headway", np.minimum(gap / np.maximum(p.speed, 0.1), TIME_CAP_S))
-    _put(out, "ttc", _ttc(lon, lat, v_lon - ego_v, v_lat, ext_lon, ext_lat, valid))
 
-    corridor_vru = in_corr & is_vru & (gap_ahead > -EGO_HALF_LENGTH_M)
-    _put(out, "vru_in_path", nearest(corridor_vru, np.maximum(gap_ahead, 0.0)))
-    _put(out, "static_in_path", nearest(ahead & is_static, np.maximum(gap_ahead, 0.0)))
-    centre_dist = np.hypot(lon, lat)
-    on_cw = np.broadcast_to(a.on_crosswalk[None], dist.shape)
-    _put(out, "vru_on_crosswalk", nearest(on_cw, dist))
-
-    # vehicles moving into the corridor ahead (cut-in)
+    # vehicles moving into the corridor ahead (cut-in), the one behind, adjacent lanes
     toward = -np.sign(lat_path) * v_lat > 0.3
-    near_lane = (np.abs(lat_path) < half_corr + ctx["lane_width"][..., None]) & ~in_corr
-    cut = valid & is_veh & toward & near_lane & (gap_ahead > 0) & (gap_ahead < 40.0)
-    _put(out, "cut_in", nearest(cut, gap_ahead))
-    behind_gap = -lon - EGO_HALF_LENGTH_M - ext_lon
-    _put(
-        out,
-        "trailing_gap",
-        nearest(in_corr & is_veh & same_dir & (lon < 0), np.maximum(behind_gap, 0.0)),
-    )
-
-    # adjacent lanes: a band one lane width to each side
-    w = ctx["lane_width"][..., None]
-    left_band = valid & is_veh & same_dir & (lat_path > w * 0.5) & (lat_path < w * 1.5)
-    right_band = valid & is_veh & same_dir & (lat_path < -w * 0.5) & (lat_path > -w * 1.5)
-    front = lon - EGO_HALF_LENGTH_M - ext_lon
-    rear = -lon - EGO_HALF_LENGTH_M - ext_lon
-    _put(out, "left_front_gap", nearest(left_band & (lon > 0), np.maximum(front, 0.0)))
-    _put(out, "left_rear_gap", nearest(left_band & (lon <= 0), np.maximum(rear, 0.0)))
-    _put(out, "right_front_gap", nearest(right_band & (lon > 0), np.maximum(front, 0.0)))
-    _put(out, "right_rear_gap", nearest(right_band & (lon <= 0), np.maximum(rear, 0.0)))
-    slower = (left_band | right_band) & (v_lon < ego_v - 0.5) & (np.abs(lon) < 30.0)
-    pick = np.argmin(np.where(slower, np.abs(lon), np.inf), axis=-1)[..., None]
-    has = slower.any(-1)
-    rel_pos = -np.take_along_axis(lon, pick, -1)[..., 0]
-    rel_v = p.speed - np.take_along_axis(np.broadcast_to(v_lon, lon.shape), pick, -1)[..., 0]
+    w = ctx["lane_width"][..., None].astype(f32)
+    near_lane = np.abs(lat_path) < EGO_WIDTH_M / 2 + CORRIDOR_MARGIN_M + w + 1.0
+    cut = valid_v & toward & near_lane & ~in_corr & (gap_ahead > 0) & (gap_ahead < 40.0)
+    _put(out, "cut_in", _masked_min(gap_ahead, cut, DIST_CAP_M))
+    rear = np.maximum(-lon - EGO_HALF_LENGTH_M - ext_lon, 0.0)
+    _put(out, "trailing_gap", _masked_min(rear, in_corr & same_dir & (lon < 0), DIST_CAP_M))
+    band = valid_v & same_dir & (np.abs(lat_path) > w * 0.5) & (np.abs(lat_path) < w * 1.5)
+    left_band, right_band = band & (lat_path > 0), band & (lat_path < 0)
+    front = gap0
+    _put(out, "left_front_gap", _masked_min(front, left_band & (lon > 0), DIST_CAP_M))
+    _put(out, "left_rear_gap", _masked_min(rear, left_band & (lon <= 0), DIST_CAP_M))
+    _put(out, "right_front_gap", _masked_min(front, right_band & (lon > 0), DIST_CAP_M))
+    _put(out, "right_rear_gap", _masked_min(rear, right_band & (lon <= 0), DIST_CAP_M))
+    slower = band & (v_lon < ego_v - 0.5) & (np.abs(lon) < 30.0)
+    if slower.shape[-1]:
+        pick = np.argmin(np.where(slower, np.abs(lon), np.inf), axis=-1)[..., None]
+        has = slower.any(-1)
+        rel_pos = -np.take_along_axis(lon, pick, -1)[..., 0]
+        rel_v = p.speed - np.take_along_axis(v_lon, pick, -1)[..., 0]
+    else:
+        has, rel_pos, rel_v = np.zeros(p.shape, bool), np.zeros(p.shape), np.zeros(p.shape)
     _put(out, "overtake_rel_pos", np.where(has, rel_pos, -DIST_CAP_M))
     _put(out, "overtake_rel_speed", np.where(has, rel_v, 0.0))
-
-    oncoming = valid & is_veh & (np.cos(dh) < -0.85) & (lon > 0) & (speed > 0.5)
-    _put(out, "oncoming_vehicle", nearest(oncoming, centre_dist))
-    crossing = valid & is_veh & (np.abs(np.sin(dh)) > 0.6) & (lon > 0) & (lon < 60) & toward
+    centre_dist = np.hypot(lon, lat)
+    oncoming = valid_v & (cos_dh < -0.85) & (lon > 0) & (speed > 0.5)
+    _put(out, "oncoming_vehicle", _masked_min(centre_dist, oncoming, DIST_CAP_M))
+    crossing = valid_v & (np.abs(sin_dh) > 0.6) & (lon > 0) & (lon < 60) & toward
     cross_t = np.abs(lat_path) / np.maximum(np.abs(v_lat), 1e-3)
-    _put(out, "crossing_vehicle_time", nearest(crossing, cross_t, TIME_CAP_S))
-    _put(out, "vehicles_near", ((centre_dist < 30.0) & valid & is_veh).sum(-1))
-    _put(out, "vrus_near", ((centre_dist < 20.0) & valid & is_vru).sum(-1))
-    _put(out, "long_vehicle_near", nearest(is_veh & (a.length > 8.0), dist))
-    fast = np.where((centre_dist < 30.0) & valid & is_veh, np.broadcast_to(speed, dist.shape), 0.0)
-    _put(out, "fast_vehicle_speed", fast.max(-1, initial=0.0))
-    lane_traffic = ahead & is_veh & same_dir & (gap_ahead < 50.0)
-    cnt = lane_traffic.sum(-1)
-    mean_v = np.where(lane_traffic, np.broadcast_to(v_lon, dist.shape), 0.0).sum(-1) / np.maximum(
-        cnt, 1
+    _put(out, "crossing_vehicle_time", _masked_min(cross_t, crossing, TIME_CAP_S))
+    near30 = (centre_dist < 30.0) & valid_v
+    _put(out, "vehicles_near", near30.sum(-1))
+    vru_near = np.hypot(*(np.stack([dx[..., vru], dy[..., vru]]))) < 20.0
+    _put(out, "vrus_near", (vru_near & valid[..., vru]).sum(-1))
+    long = scene.agent_half_length[v] * 2 > 8.0
+    _put(out, "long_vehicle_near", np.minimum(dist[..., long].min(-1, initial=np.inf), DIST_CAP_M))
+    _put(
+        out,
+        "fast_vehicle_speed",
+        np.max(np.broadcast_to(speed, near30.shape), axis=-1, where=near30, initial=0.0),
     )
-    _put(out, "lane_traffic_speed", np.where(cnt > 0, mean_v, p.speed))
+    lane_traffic = ahead & same_dir & (gap_ahead < 50.0)
+    cnt = lane_traffic.sum(-1)
+    total_v = np.sum(v_lon, axis=-1, where=lane_traffic)
+    _put(out, "lane_traffic_speed", np.where(cnt > 0, total_v / np.maximum(cnt, 1), p.speed))
 
 
 def _ttc(

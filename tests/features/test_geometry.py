@@ -193,10 +193,13 @@ def test_signed_distance_on_the_junction(junction: NuPlanMap, jx: MapIndex) -> N
     # corner (7, 10); beyond the 5 m cap outside
     np.testing.assert_allclose(jx.signed_distance("drivable", pts[:5]),
                                [2.0, -0.5, math.sqrt(2), -5.0, -5.0], atol=1e-9)
-    np.testing.assert_allclose(jx.signed_distance("crosswalks", pts[5:]), [2.0, -12.0],
+    cap = REGION_CAPS_M["crosswalks"]  # the catalogue's cap (10 m): -12 m reads as -cap
+    np.testing.assert_allclose(jx.signed_distance("crosswalks", pts[5:]), [2.0, max(-12.0, -cap)],
                                atol=1e-9)
-    np.testing.assert_allclose(jx.signed_distance("intersections", pts[[0, 3, 6]]),
-                               [-10, -math.hypot(10, 2), 10], atol=1e-9)
+    np.testing.assert_allclose(jx.signed_distance("intersections", pts[[0, 3, 6]], cap=9.0),
+                               [-9.0, -9.0, 9.0], atol=1e-9)  # 10 m, 10.2 m, 10 m: clipped
+    np.testing.assert_allclose(jx.signed_distance("intersections", pts[[6]] + [[3.0, 0.0]]),
+                               [7.0], atol=1e-9)  # 3 m east of the centre: 7 m inside
     # empty layer: everything is outside
     assert (jx.signed_distance("carpark_areas", pts) == -REGION_CAPS_M["carpark_areas"]).all()
 
