@@ -555,15 +555,11 @@ def _ttc(
 
 
 def _overlap_interval(x: np.ndarray, v: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """τ-interval where |x + v·τ| < e (−inf/inf bounds when v ≈ 0)."""
-    still = np.abs(v) < 1e-6
-    safe_v = np.where(still, 1.0, v)
-    t1, t2 = (-e - x) / safe_v, (e - x) / safe_v
-    lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
-    inside = np.abs(x) < e
-    lo = np.where(still, np.where(inside, -np.inf, np.inf), lo)
-    hi = np.where(still, np.where(inside, np.inf, -np.inf), hi)
-    return lo, hi
+    """τ-interval where |x + v·τ| < e. A (near-)zero v becomes 1e-6: the interval is then
+    (−huge, +huge) when |x| < e and lies ~1e6 s away (never within the cap) otherwise."""
+    v = np.where(np.abs(v) < 1e-6, np.float32(1e-6), v)
+    t1, t2 = (-e - x) / v, (e - x) / v
+    return np.minimum(t1, t2), np.maximum(t1, t2)
 
 
 def _no_agents(p: Plans, out: np.ndarray) -> None:
