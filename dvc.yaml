@@ -35,3 +35,38 @@ stages:
       - scenarios
     outs:
       - data/predicates
+  negatives:
+    cmd: python -m pipeline negatives
+    deps:
+      - data/synth/logs
+      - data/synth/maps
+      - features/perturbations.py
+      - features/negatives.py
+      - features/signals.py
+      - features/geometry.py
+      - features/scenes.py
+    params:
+      - etl
+      - scenarios
+    outs:
+      - data/negatives
+  train:
+    foreach: ${scenarios.types}
+    do:
+      cmd: python -m pipeline train --scenario-type ${item}
+      deps:
+        - data/predicates
+        - data/negatives
+        - training/sln.py
+        - training/train.py
+        - features/predicates.py
+      params:
+        - training
+        - predicates
+      outs:
+        - models/${item}/ensemble.pt
+        - models/${item}/curves.png:
+            cache: false
+      metrics:
+        - metrics/train/${item}.json:
+            cache: false

@@ -5,6 +5,7 @@ paths:
   logs: data/synth/logs        # nuPlan log databases read by the ETL (point at nuplan-v1.1/splits/<split>)
   maps: data/synth/maps        # nuPlan maps root (nuplan-maps-v1.0.json + <location>/<version>/map.gpkg)
   predicates: data/predicates
+  negatives: data/negatives    # perturbed windows (AUROC negatives, neural-critic training)
   models: models
   metrics: metrics
   reports: reports
@@ -92,3 +93,23 @@ predicates:
                  HighSpeedVehicleNear, MultipleVehiclesNear, LeadVehicle, LeadClose, EgoFast,
                  EgoSlow, PedestrianNear]
   all_types: all            # the "all types" model uses all 63
+
+training:
+  members: 10                  # ensemble members per scenario type
+  temporal_layers: 2           # stacked {G, F, identity} layers
+  hardness: 30.0               # h of soft min/max (≤ 40); 10 gave crisp/soft fidelity ≈ 0.6
+  aggregation: tree            # tree (log depth) | chain (the paper's left fold); see benchmarks/bench_training.py
+  lr: 1.0e-2                   # Adam. DESIGN's 1e-4 learns nothing in this budget (~500 steps): measured
+  batch_size: 32
+  alpha: 1.0e-4                # θ ← θ − α·sign(∂J/∂θ) after every step (tightening); ×10 DESIGN's for ~10× fewer steps
+  beta: 1.0e-2                 # w∧ ← min(w∧ + β, w_max) after every step; ×10 DESIGN's likewise
+  w_max: 2.0                   # cap of the ∧ gate logit
+  max_epochs: 12
+  patience: 10                 # early stop: epochs without a better val loss
+  max_train_windows: 500       # per type (a seeded subset): keeps the default `dvc repro` ≤ 15 min on 2 cores
+  max_eval_windows: 250        # val windows (and up to 2× as many negatives) scored each epoch
+  theta_jitter: 0.05           # members start from θ_init ± 5 % of the range (own seeds)
+  seed: 0
+  device: auto                 # auto | cpu | cuda
+  threads: 1                   # torch intra-op threads (2 threads on a busy 2-core box ran 25× slower: OpenMP spin-waits)
+  experiment: flora            # MLflow experiment

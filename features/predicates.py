@@ -877,6 +877,10 @@ class PredicateLayer(nn.Module):
         return out
 
     @property
+    def num_predicates(self) -> int:
+        return len(self.names)
+
+    @property
     def theta(self) -> Tensor:
         """θ clamped to its ranges, ``[Θ]`` or ``[M, Θ]``."""
         return torch.minimum(torch.maximum(self.theta_raw, self.theta_lo), self.theta_hi)

@@ -141,6 +141,19 @@ class Scene:
         }
         self._light_table = self._build_light_table()
 
+    def window(self, first: int, steps: int) -> Scene:
+        """The same scene restricted to steps [first, first + steps) (agents that never appear
+        in the window are dropped)."""
+        a = self.agents
+        sl = slice(first, first + steps)
+        keep = np.flatnonzero(a.valid[sl].any(0))
+        sub = AgentTracks(a.x[sl][:, keep], a.y[sl][:, keep], a.heading[sl][:, keep],
+                          a.vx[sl][:, keep], a.vy[sl][:, keep], a.valid[sl][:, keep],
+                          a.length[keep], a.width[keep], a.category[keep],
+                          a.on_crosswalk[sl][:, keep])
+        lights = {k: v[sl] for k, v in self.lights.items()}
+        return Scene(self.index, sub, self.dt_s, lights, self.route_mask)
+
     def _build_light_table(self) -> tuple[np.ndarray, np.ndarray]:
         """(sorted connector nodes [L], status codes [T, L]) for vectorised lookups."""
         nodes = np.array(sorted(self.lights), dtype=np.int64)

@@ -168,6 +168,157 @@ def etl(
         err_console.print(f"[yellow]skipped[/yellow] {escape(name)}: {escape(reason)}")
 
 
+@app.command()
+def negatives(
+    logs: Annotated[
+        Path | None, typer.Option(help="Dir of nuPlan *.db logs (default: paths.logs).")
+    ] = None,
+    maps: Annotated[
+        Path | None, typer.Option(help="nuPlan maps root (default: paths.maps).")
+    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Output dir (default: paths.negatives).")] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes (default: etl.workers).")
+    ] = None,
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Score perturbed versions of the windows (offset, speeding, harsh brake, swerve, off-road)."""
+    from features import negatives as neg
+
+    cfg = _config(params, overrides)
+    try:
+        summary = neg.run(cfg, logs_dir=logs, maps_dir=maps, out_dir=out, workers=workers)
+    except (FileNotFoundError, ValueError) as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    total = sum(sum(v.values()) for v in summary["counts"].values())
+    console.print(
+        f"{total} perturbed windows ({', '.join(summary['kinds'])}) over "
+        f"{len(summary['counts'])} scenario types; {len(summary['skipped_logs'])} logs skipped"
+    )
+
+
+@app.command("train")
+def train_cmd(
+    scenario_type: Annotated[str, typer.Option("--scenario-type", help="One of scenarios.types.")],
+    data: Annotated[
+        Path | None, typer.Option(help="Predicate tensors (default: paths.predicates).")
+    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Models dir (default: paths.models).")] = None,
+    device: Annotated[
+        str | None, typer.Option(help="auto | cpu | cuda (default: training.device).")
+    ] = None,
+    no_track: Annotated[bool, typer.Option("--no-track", help="Do not log to MLflow.")] = False,
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Train the scenario type's Scoring-Logic-Network ensemble (Algorithm 1), tracked in MLflow."""
+    from training import train as train_mod
+
+    cfg = _config(params, overrides)
+    if scenario_type not in cfg.scenarios.types:
+        err_console.print(
+            f"[red]error:[/red] --scenario-type {scenario_type!r}: expected one of "
+            f"{', '.join(cfg.scenarios.types)}"
+        )
+        raise typer.Exit(2)
+    try:
+        m = train_mod.run(
+            cfg, scenario_type, data_dir=data, models_dir=out, device=device, track=not no_track
+        )
+    except (FileNotFoundError, ValueError, RuntimeError) as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    console.print(
+        f"{scenario_type}: {m['epochs']} epochs (best {m['best_epoch'] + 1}), "
+        f"val score {m['val_score']:.3f}, AUROC {m['auroc']:.3f}, "
+        f"trivial {m['trivial_fraction']:.0%}, fidelity {m['fidelity']:.3f}, "
+        f"{m['windows_per_s']:.0f} windows/s; MLflow run {m['mlflow_run_id']}"
+    )
+
+
+@app.command()
+def compare(
+    scenario_type: Annotated[
+        str | None, typer.Option("--scenario-type", help="Only this type.")
+    ] = None,
+    last: Annotated[int, typer.Option(help="Show at most this many runs.")] = 50,
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Training runs from MLflow as a table: type, α, β, epochs, val score, trivial, AUROC."""
+    from pipeline.tracking import mlflow_client
+
+    cfg = _config(params, overrides)
+    mlflow = mlflow_client(cfg)
+    query = "tags.stage = 'train'" + (
+        f" and tags.scenario_type = '{scenario_type}'" if scenario_type else ""
+    )
+    runs = mlflow.search_runs(
+        experiment_names=[cfg.training.experiment],
+        filter_string=query,
+        max_results=last,
+        order_by=["attributes.start_time DESC"],
+        output_format="list",
+    )
+    table = Table(title=f"MLflow {cfg.training.experiment}: {len(runs)} training runs")
+    for col in (
+        "type",
+        "α",
+        "β",
+        "seed",
+        "epochs→best",
+        "val score",
+        "trivial",
+        "fidelity",
+        "AUROC",
+        "run",
+    ):
+        table.add_column(col)
+
+    def metric(r, k):
+        v = r.data.metrics.get(k)
+        return "–" if v is None else f"{v:.3f}"
+
+    for r in runs:
+        p, mt = r.data.params, r.data.metrics
+        table.add_row(
+            r.data.tags.get("scenario_type", "?"),
+            p.get("alpha", "?"),
+            p.get("beta", "?"),
+            p.get("seed", "?"),
+            "–" if "best_epochs_to_converge" not in mt else str(int(mt["best_epochs_to_converge"])),
+            metric(r, "best_val_score"),
+            metric(r, "best_trivial_fraction"),
+            metric(r, "best_fidelity"),
+            metric(r, "best_auroc"),
+            r.info.run_id[:8],
+        )
+    console.print(table)
+
+
+@app.command()
+def ablate(
+    scenario_type: Annotated[
+        str, typer.Option("--scenario-type", help="The type to study.")
+    ] = "stopping",
+    seeds: Annotated[int, typer.Option(help="Seeds per grid point.")] = 3,
+    out: Annotated[
+        Path | None, typer.Option(help="Where the table goes (default: paths.reports).")
+    ] = None,
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """The paper's α/β regularisation ablation (Table IV) for one type: a table of epochs to
+    converge and trivial-rule ratio over seeds (reports/ablation_<type>.md/.json)."""
+    from training import ablation
+
+    cfg = _config(params, overrides)
+    rows = ablation.run(cfg, scenario_type, seeds=seeds, out_dir=out)
+    console.print(ablation.markdown(rows, scenario_type, cfg))
+
+
 @logs_app.command("info")
 def logs_info(
     dbs: Annotated[list[Path], typer.Argument(help="One or more nuPlan log databases (.db).")],

@@ -30,6 +30,7 @@ class PathsConfig(_Section):
     logs: Path = Path("data/synth/logs")
     maps: Path = Path("data/synth/maps")
     predicates: Path = Path("data/predicates")
+    negatives: Path = Path("data/negatives")
     models: Path = Path("models")
     metrics: Path = Path("metrics")
     reports: Path = Path("reports")
@@ -104,6 +105,31 @@ class PredicatesConfig(_Section):
     all_types: Literal["all"] | list[str] = "all"
 
 
+class TrainingConfig(_Section):
+    """Scoring Logic Network ensembles, Algorithm 1 (DESIGN §5)."""
+
+    members: int = Field(10, ge=1)
+    temporal_layers: int = Field(2, ge=1)
+    hardness: float = Field(10.0, gt=0, le=40.0, description="h of the soft min/max")
+    aggregation: Literal["tree", "chain"] = "tree"
+    lr: float = Field(1e-4, gt=0)
+    batch_size: int = Field(32, ge=1)
+    alpha: float = Field(1e-5, ge=0, description="θ tightening step")
+    beta: float = Field(1e-3, ge=0, description="∧-weight step of the aggregation layers")
+    w_max: float = Field(2.0, description="cap of the ∧ gate logit")
+    max_epochs: int = Field(12, ge=1)
+    patience: int = Field(10, ge=1, description="early stop: epochs without a better val loss")
+    max_train_windows: int | None = Field(500, ge=1, description="per type (None = all)")
+    max_eval_windows: int | None = Field(
+        250, ge=1, description="val windows (and 2× negatives) scored each epoch (None = all)"
+    )
+    theta_jitter: float = Field(0.05, ge=0, description="per-member θ init spread (× range)")
+    seed: int = 0
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    threads: int = Field(1, ge=1)
+    experiment: str = "flora"
+
+
 class FloraConfig(_Section):
     """The whole pipeline's configuration (params.yaml)."""
 
@@ -111,6 +137,7 @@ class FloraConfig(_Section):
     synth: SynthConfig = SynthConfig()
     scenarios: ScenariosConfig = ScenariosConfig()
     etl: EtlConfig = EtlConfig()
+    training: TrainingConfig = TrainingConfig()
     predicates: PredicatesConfig = PredicatesConfig()
     root: Path = Field(Path("."), exclude=True, description="directory of params.yaml")
 

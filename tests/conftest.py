@@ -18,3 +18,44 @@ def synth_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("synth")
     synth_run(out, logs=4, seed=3, duration_s=45.0, locations=SYNTH_MAPS, workers=2, progress=False)
     return out
+
+
+@pytest.fixture(scope="session")
+def etl_small(synth_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Predicate tensors and negatives of the session's synthetic logs (stride 8)."""
+    from features import negatives, tensors
+    from pipeline.config import load_config
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "params.yaml", {"etl.stride": 8})
+    out = tmp_path_factory.mktemp("etl")
+    kw = {
+        "logs_dir": synth_dir / "logs",
+        "maps_dir": synth_dir / "maps",
+        "workers": 2,
+        "progress": False,
+    }
+    tensors.run(cfg, out_dir=out / "pred", **kw)
+    negatives.run(cfg, out_dir=out / "neg", **kw)
+    return out
+
+
+@pytest.fixture(scope="session")
+def _mlflow_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One migrated MLflow sqlite DB per session (migrating costs ~2 s; copying 0.06 s)."""
+    import warnings
+
+    warnings.filterwarnings("ignore", message=".*noload.*")
+    import mlflow
+
+    path = tmp_path_factory.mktemp("mlflow") / "template.db"
+    mlflow.tracking.MlflowClient(f"sqlite:///{path}").search_experiments()
+    return path
+
+
+@pytest.fixture()
+def mlflow_uri(_mlflow_template: Path, tmp_path: Path) -> str:
+    import shutil
+
+    db = tmp_path / "mlflow.db"
+    shutil.copy(_mlflow_template, db)
+    return f"sqlite:///{db}"

@@ -70,6 +70,56 @@ def suffix_soft_max(x: Tensor, h: float, hard: bool = False) -> Tensor:
     return -suffix_soft_min(-x, h, hard)
 
 
+def prefix_soft_min_max(x: Tensor, h: float, hard: bool = False) -> tuple[Tensor, Tensor]:
+    """G and F of a **time-reversed** sequence: prefix soft-min and soft-max over t' ≤ t.
+
+    The network flips time once at its input, so every "over t' ≥ t" of the paper becomes a
+    plain prefix scan (cumsum, no flips). With gradients, a fused autograd function computes
+    both with an analytic backward (two reverse scans of the incoming gradient), which saves
+    most of the memory traffic of autograd's own graph; without gradients (evaluation, ONNX
+    export) the same formulas run as plain ops.
+    """
+    if hard:
+        return torch.cummin(x, -1).values, torch.cummax(x, -1).values
+    if torch.is_grad_enabled() and x.requires_grad:
+        return _PrefixSoftMinMax.apply(x, h)
+    lo = x.amin(-1, keepdim=True)
+    hi = x.amax(-1, keepdim=True)
+    e1, e2 = torch.exp(-h * (x - lo)), torch.exp(h * (x - hi))
+    return (x * e1).cumsum(-1) / e1.cumsum(-1), (x * e2).cumsum(-1) / e2.cumsum(-1)
+
+
+class _PrefixSoftMinMax(torch.autograd.Function):
+    """y_t = Σ_{j≤t} x_j e_j / D_t, D_t = Σ_{j≤t} e_j, e = exp(∓h·x):
+    ∂y_t/∂x_j = e_j (1 ∓ h·x_j ± h·y_t) / D_t, so the input gradient is
+    e_j [(1 ∓ h·x_j)·A_j ± h·B_j] with A, B reverse cumsums of g/D and g·y/D."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor, h: float) -> tuple[Tensor, Tensor]:
+        lo = x.amin(-1, keepdim=True)
+        hi = x.amax(-1, keepdim=True)
+        e1, e2 = torch.exp(-h * (x - lo)), torch.exp(h * (x - hi))
+        d1, d2 = e1.cumsum(-1), e2.cumsum(-1)
+        g = (x * e1).cumsum(-1) / d1
+        f = (x * e2).cumsum(-1) / d2
+        ctx.save_for_backward(x, e1, e2, d1, d2, g, f)
+        ctx.h = h
+        return g, f
+
+    @staticmethod
+    def backward(ctx, grad_g: Tensor, grad_f: Tensor) -> tuple[Tensor, None]:
+        x, e1, e2, d1, d2, g, f = ctx.saved_tensors
+        h = ctx.h
+
+        def rcumsum(a: Tensor) -> Tensor:
+            return a.flip(-1).cumsum(-1).flip(-1)
+
+        q1, q2 = grad_g / d1, grad_f / d2
+        grad = e1 * ((1 - h * x) * rcumsum(q1) + h * rcumsum(q1 * g))
+        grad = grad + e2 * ((1 + h * x) * rcumsum(q2) - h * rcumsum(q2 * f))
+        return grad, None
+
+
 # ------------------------------------------------------------------------------ layers
 
 
@@ -85,17 +135,16 @@ class TemporalLayer(nn.Module):
         self.gate = nn.Parameter(torch.zeros(members, predicates, 3))  # logits: G, F, id
 
     def forward(self, x: Tensor, h: float, hard: bool = False) -> Tensor:
-        # x: [M, B, P, T]
+        # x: [M, B, P, T], time REVERSED (index T−1 is t = 0): "t' ≥ t" is a prefix
         g = self.gate.softmax(-1)[:, None, :, :]  # [M, 1, P, 3]
         if hard:  # crisp: the selected operator only
             g = nn.functional.one_hot(self.gate.argmax(-1), 3).to(x.dtype)[:, None]
         if self.last:
             always = soft_min(x, -1, h, hard)  # [M, B, P]
             eventually = soft_max(x, -1, h, hard)
-            now = x[..., 0]
+            now = x[..., -1]  # t = 0
             return g[..., 0] * always + g[..., 1] * eventually + g[..., 2] * now
-        always = suffix_soft_min(x, h, hard)  # [M, B, P, T]
-        eventually = suffix_soft_max(x, h, hard)
+        always, eventually = prefix_soft_min_max(x, h, hard)  # [M, B, P, T]
         return g[..., 0:1] * always + g[..., 1:2] * eventually + g[..., 2:3] * x
 
 
@@ -131,7 +180,9 @@ class PropositionalLayer(nn.Module):
 def _gated(a: Tensor, b: Tensor, logits: Tensor, h: float, hard: bool) -> Tensor:
     """w∧·(a ∧ b) + w∨·(a ∨ b) with (w∧, w∨) = softmax(logits) (or one-hot when hard)."""
     if hard:
-        return torch.where(logits[..., 0] >= logits[..., 1], torch.minimum(a, b), torch.maximum(a, b))
+        return torch.where(
+            logits[..., 0] >= logits[..., 1], torch.minimum(a, b), torch.maximum(a, b)
+        )
     w = logits.softmax(-1)
     return w[..., 0] * soft_min2(a, b, h) + w[..., 1] * soft_max2(a, b, h)
 
@@ -150,7 +201,9 @@ class Aggregation(nn.Module):
         if mode not in ("chain", "tree"):
             raise ValueError(f"aggregation mode {mode!r}: expected 'chain' or 'tree'")
         self.mode, self.inputs = mode, inputs
-        self.gate = nn.Parameter(0.1 * torch.randn(members, max(inputs - 1, 1), 2, generator=generator))
+        self.gate = nn.Parameter(
+            0.1 * torch.randn(members, max(inputs - 1, 1), 2, generator=generator)
+        )
         # tree: how many gates each level uses
         sizes, n = [], inputs
         while n > 1:
@@ -172,10 +225,10 @@ class Aggregation(nn.Module):
         while x.shape[-1] > 1:
             n = x.shape[-1]
             pairs = n // 2
-            a, b = x[..., 0:2 * pairs:2], x[..., 1:2 * pairs:2]
-            y = _gated(a, b, g[:, :, used:used + pairs], h, hard)
+            a, b = x[..., 0 : 2 * pairs : 2], x[..., 1 : 2 * pairs : 2]
+            y = _gated(a, b, g[:, :, used : used + pairs], h, hard)
             used += pairs
-            x = torch.cat([y, x[..., 2 * pairs:]], -1) if n % 2 else y
+            x = torch.cat([y, x[..., 2 * pairs :]], -1) if n % 2 else y
         return x[..., 0]
 
     def and_logits(self) -> Tensor:
@@ -191,15 +244,27 @@ class ScoringLogicNetwork(nn.Module):
     forward(signals [B, T, S]) → (score [B], member_scores [B, M]).
     """
 
-    def __init__(self, predicate_layer: nn.Module, *, members: int = 10, temporal_layers: int = 2,
-                 hardness: float = 10.0, aggregation: str = "tree", seed: int = 0) -> None:
+    def __init__(
+        self,
+        predicate_layer: nn.Module,
+        *,
+        members: int = 10,
+        temporal_layers: int = 2,
+        hardness: float = 10.0,
+        aggregation: str = "tree",
+        seed: int = 0,
+    ) -> None:
         super().__init__()
         gen = torch.Generator().manual_seed(seed)
         self.predicates = predicate_layer  # [B, T, S] → [M, B, T, P]
         p = predicate_layer.num_predicates
         self.members, self.hardness = members, hardness
         self.temporal = nn.ModuleList(
-            [TemporalLayer(members, p, last=(i == temporal_layers - 1)) for i in range(temporal_layers)])
+            [
+                TemporalLayer(members, p, last=(i == temporal_layers - 1))
+                for i in range(temporal_layers)
+            ]
+        )
         for layer in self.temporal:  # start undecided but not uniform: members differ
             nn.init.normal_(layer.gate, std=0.5, generator=gen)
         self.propositional = PropositionalLayer(members, p, gen)
@@ -209,9 +274,12 @@ class ScoringLogicNetwork(nn.Module):
 
     def member_scores(self, signals: Tensor, hard: bool = False) -> Tensor:
         """[M, B] scores of each member."""
+        return self.logic(self.predicates(signals), hard)  # predicates: [M, B, T, P]
+
+    def logic(self, x: Tensor, hard: bool = False) -> Tensor:
+        """The formula part: predicate values [M, B, T, P] → member scores [M, B]."""
         h = self.hardness
-        x = self.predicates(signals)  # [M, B, T, P]
-        x = x.transpose(-1, -2)  # [M, B, P, T]
+        x = x.transpose(-1, -2).flip(-1).contiguous()  # [M, B, P, T], time reversed once
         for layer in self.temporal:
             x = layer(x, h, hard)  # [M, B, P, T] … last: [M, B, P]
         c = self.propositional(x, h, hard)  # [M, B, C]

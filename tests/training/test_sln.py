@@ -18,8 +18,9 @@ from training.sln import (
     suffix_soft_min,
 )
 
-values = arrays("float32", st.tuples(st.integers(1, 4), st.integers(1, 30)),
-                elements=st.floats(-1, 1, width=32))
+values = arrays(
+    "float32", st.tuples(st.integers(1, 4), st.integers(1, 30)), elements=st.floats(-1, 1, width=32)
+)
 
 
 class PassThrough(nn.Module):
@@ -128,4 +129,21 @@ def test_beta_step_raises_and_weights_up_to_w_max() -> None:
         net.raise_and_weights(beta=0.01, w_max=1.5)
     for b, layer in zip(before, net.aggregation_layers(), strict=True):
         after = layer.and_logits()
-        assert torch.allclose(after, torch.full_like(after, 1.5)) and (after >= b.clamp(max=1.5)).all()
+        assert (
+            torch.allclose(after, torch.full_like(after, 1.5)) and (after >= b.clamp(max=1.5)).all()
+        )
+
+
+def test_fused_prefix_scan_gradient_matches_autograd_and_reversal() -> None:
+    from training.sln import prefix_soft_min_max
+
+    gen = torch.Generator().manual_seed(3)
+    x = (torch.rand(2, 3, 17, generator=gen, dtype=torch.float64) * 2 - 1).requires_grad_()
+    torch.autograd.gradcheck(lambda v: prefix_soft_min_max(v, 7.0), (x,))
+    g, f = prefix_soft_min_max(x, 7.0)
+    rev = x.detach().flip(-1)
+    assert torch.allclose(g, suffix_soft_min(rev, 7.0).flip(-1))
+    assert torch.allclose(f, suffix_soft_max(rev, 7.0).flip(-1))
+    with torch.no_grad():  # the plain path (evaluation, export) computes the same
+        g2, f2 = prefix_soft_min_max(x, 7.0)
+    assert torch.allclose(g, g2) and torch.allclose(f, f2)

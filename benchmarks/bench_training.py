@@ -1,0 +1,150 @@
+"""Benchmark: SLN training throughput (windows/s, one Adam step of batch 32 incl. the α/β steps)
+for P = 40 and P = 83 predicates, M = 10 members, tree vs chain aggregation, against a naive
+reference implementation (a Python loop over members, G/F through [T, T] masks) measured in
+the same run:
+
+    .venv/bin/python benchmarks/bench_training.py [--steps 10] [--threads 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from torch import nn
+
+from features.catalogue import NUM_SIGNALS, SIGNAL_NAMES
+from features.predicates import ACTION_NAMES, CONDITION_NAMES, PredicateLayer
+from training.sln import ScoringLogicNetwork, pair_indices
+from training.train import tighten_
+
+T, B, M = 80, 32, 10
+
+
+class NaiveSLN(nn.Module):
+    """The straightforward implementation: one member at a time, G/F as softmax-weighted
+    averages over explicit [T, T] masks, a left-fold chain of clusters."""
+
+    def __init__(self, names: list[str], members: int, h: float) -> None:
+        super().__init__()
+        p = len(names)
+        self.h = h
+        self.preds = nn.ModuleList([PredicateLayer(names, SIGNAL_NAMES) for _ in range(members)])
+        self.t_gates = nn.ParameterList(
+            [nn.Parameter(torch.zeros(p, 3)) for _ in range(2 * members)]
+        )
+        j, k = pair_indices(p)
+        self.j, self.k = j, k
+        c = len(j)
+        self.neg = nn.ParameterList([nn.Parameter(torch.ones(c, 2)) for _ in range(members)])
+        self.gates = nn.ParameterList([nn.Parameter(torch.zeros(c, 2)) for _ in range(members)])
+        self.agg = nn.ParameterList([nn.Parameter(torch.zeros(c - 1, 2)) for _ in range(members)])
+        mask = torch.triu(torch.ones(T, T, dtype=torch.bool))
+        self.register_buffer("mask", mask)
+
+    def _soft(self, x: torch.Tensor, sign: float) -> torch.Tensor:  # x [B, P, T] → [B, P, T]
+        logits = torch.where(self.mask, sign * self.h * x[..., None, :], torch.tensor(-torch.inf))
+        return (torch.softmax(logits, -1) * x[..., None, :]).sum(-1)
+
+    def forward(self, signals: torch.Tensor) -> torch.Tensor:
+        scores = []
+        for m in range(len(self.preds)):
+            x = self.preds[m](signals).transpose(1, 2)  # [B, P, T]
+            for layer in range(2):
+                g = self.t_gates[2 * m + layer].softmax(-1)[None, :, :, None]
+                x = (
+                    g[..., 0, :] * self._soft(x, -1)
+                    + g[..., 1, :] * self._soft(x, 1)
+                    + g[..., 2, :] * x
+                )
+            x = x[..., 0]
+            neg = torch.tanh(self.neg[m])
+            a, b = x[:, self.j] * neg[:, 0], x[:, self.k] * neg[:, 1]
+            w = self.gates[m].softmax(-1)
+            lo = (
+                a * torch.softmax(torch.stack([-self.h * a, -self.h * b]), 0)[0]
+                + b * torch.softmax(torch.stack([-self.h * a, -self.h * b]), 0)[1]
+            )
+            hi = (
+                a * torch.softmax(torch.stack([self.h * a, self.h * b]), 0)[0]
+                + b * torch.softmax(torch.stack([self.h * a, self.h * b]), 0)[1]
+            )
+            c = w[:, 0] * lo + w[:, 1] * hi
+            z = c[:, 0]
+            wa = self.agg[m].softmax(-1)
+            for i in range(1, c.shape[1]):
+                zi = c[:, i]
+                s_lo = torch.softmax(torch.stack([-self.h * z, -self.h * zi]), 0)
+                s_hi = torch.softmax(torch.stack([self.h * z, self.h * zi]), 0)
+                z = wa[i - 1, 0] * (z * s_lo[0] + zi * s_lo[1]) + wa[i - 1, 1] * (
+                    z * s_hi[0] + zi * s_hi[1]
+                )
+            scores.append(z)
+        return torch.stack(scores).min(0).values
+
+
+def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool) -> float:
+    def one() -> None:
+        opt.zero_grad(set_to_none=True)
+        out = model(x)
+        s = out[0] if isinstance(out, tuple) else out
+        (-s.mean()).backward()
+        opt.step()
+        if sln:
+            tighten_(model, 1e-4)
+            model.raise_and_weights(1e-2, 2.0)
+
+    one()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        one()
+    return (time.perf_counter() - t0) / steps
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--naive-steps", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    x = torch.randn(B, T, NUM_SIGNALS)
+    rows = []
+    for p in (40, 83):
+        names = list(ACTION_NAMES) + list(CONDITION_NAMES[: p - len(ACTION_NAMES)])
+        base = None
+        for agg in ("tree", "chain"):
+            layer = PredicateLayer(names, SIGNAL_NAMES, members=M)
+            model = ScoringLogicNetwork(layer, members=M, aggregation=agg, hardness=30.0)
+            opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+            steps = args.steps if agg == "tree" else max(2, args.steps // 5)
+            sec = step_time(model, opt, x, steps, sln=True)
+            base = base or sec
+            rows.append((f"P={p}, M={M}, {agg}", sec * 1e3, B / sec, None))
+        naive = NaiveSLN(names, M, 30.0)
+        opt = torch.optim.Adam(naive.parameters(), lr=1e-2)
+        sec = step_time(naive, opt, x, args.naive_steps, sln=False)
+        rows.append(
+            (
+                f"P={p}, M={M}, naive reference (member loop, [T,T] masks, chain)",
+                sec * 1e3,
+                B / sec,
+                None,
+            )
+        )
+        tree_rate = rows[-3][2]
+        rows[-3] = rows[-3][:3] + (f"{tree_rate / rows[-1][2]:.0f}× naive",)
+        rows[-2] = rows[-2][:3] + (f"{rows[-2][2] / rows[-1][2]:.1f}× naive",)
+        rows[-1] = rows[-1][:3] + ("1×",)
+    print(f"\nbatch {B}, T={T}, {args.threads} threads, one Adam step + α/β steps per batch\n")
+    print(f"| {'case':66s} | {'ms/step':>8s} | {'windows/s':>9s} | {'vs naive':>10s} |")
+    print(f"|{'-' * 68}|{'-' * 10}|{'-' * 11}|{'-' * 12}|")
+    for name, ms, rate, ratio in rows:
+        print(f"| {name:66s} | {ms:8.1f} | {rate:9.0f} | {ratio:>10s} |")
+    print("\ntarget: ≥ 5,000 windows/s for P = 40, M = 10 on 2 cores")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,218 @@
+"""`flora negatives`: perturbed versions of the demonstrated windows, as predicate tensors.
+
+For every val/test window all perturbation kinds (`features.perturbations.KINDS`) and for every
+train window one kind (round robin) are scored through the same `signals_for` in the same
+scene: these are the negatives of the discrimination metric (AUROC of demonstrations vs
+perturbed plans, logged during training) and the training negatives of the neural-critic
+baseline. A perturbation that barely changes the plan (e.g. braking while standing) is dropped.
+
+Layout: ``<out>/scenario_type=<type>/part-<log>.parquet`` with the columns of
+`features.tensors.parquet_schema` plus ``perturbation``; ``window_id`` is the demonstration's.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from etl.errors import FloraInputError
+from etl.nuplan_db import read_log
+from etl.nuplan_map import load_map
+from etl.scenarios import assign_splits, window_starts
+from features.perturbations import KINDS, perturb
+from features.scenes import ego_plan, log_scene
+from features.signals import Plans, signals_for
+from features.tensors import _fingerprint, _write_atomic, _write_json, parquet_schema
+from pipeline.config import FloraConfig
+
+logger = logging.getLogger(__name__)
+
+MIN_CHANGE_M = 0.5  # a perturbed plan must leave the demonstrated one by this much
+
+
+def negatives_schema(window_steps: int) -> pa.Schema:
+    return parquet_schema(window_steps).append(pa.field("perturbation", pa.string()))
+
+
+def _slice(plan: Plans, first: int, steps: int) -> Plans:
+    return Plans(
+        *(
+            getattr(plan, f)[:, first : first + steps]
+            for f in ("x", "y", "heading", "speed", "accel")
+        )
+    )
+
+
+def log_negatives(db: Path, maps_dir: Path, cfg: FloraConfig, split: str) -> dict[str, pa.Table]:
+    """Perturbed windows of one log, one table per scenario type."""
+    steps, dt = cfg.etl.window_steps, 1.0 / cfg.etl.hz
+    log = read_log(db)
+    if not log.window_readiness(steps, cfg.etl.hz).ok:
+        return {}
+    m = load_map(maps_dir, log.map_name)
+    starts = window_starts(log, cfg.scenarios, window_steps=steps, stride=cfg.etl.stride).starts
+    if starts.is_empty():
+        return {}
+    scenes = log.scenes.sort("first_frame")
+    first = scenes["first_frame"].to_numpy()
+    frame = starts["start_frame"].to_numpy()
+    k = np.clip(np.searchsorted(first, frame, side="right") - 1, 0, None)
+    rng = np.random.default_rng([cfg.etl.seed, int.from_bytes(db.stem.encode()[:8], "little")])
+    kinds = list(KINDS) if split != "train" else None
+    rows: dict[str, list] = {c: [] for c in ("row", "kind", "signals")}
+    for scene_i in np.unique(k):
+        sel = np.flatnonzero(k == scene_i)
+        lo, hi = int(frame[sel].min()), int(frame[sel].max()) + steps
+        ids = scenes["roadblock_ids"][int(scene_i)].to_list() if len(scenes) else None
+        scene = log_scene(log, m, lo, hi - lo, ids, dt)
+        expert = ego_plan(log, lo, hi - lo)
+        for r in sel:
+            off = int(frame[r]) - lo
+            demo = _slice(expert, off, steps)
+            window_kinds = kinds or [KINDS[r % len(KINDS)]]
+            plans = [perturb(demo, kind, rng, dt) for kind in window_kinds]
+            moved = [np.hypot(p.x - demo.x, p.y - demo.y).max() >= MIN_CHANGE_M for p in plans]
+            plans = [p for p, ok in zip(plans, moved, strict=True) if ok]
+            if not plans:
+                continue
+            stacked = Plans(
+                *(
+                    np.concatenate([getattr(p, f) for p in plans])
+                    for f in ("x", "y", "heading", "speed", "accel")
+                )
+            )
+            sig = signals_for(scene.window(off, steps), stacked)
+            for kind, s in zip(
+                [kd for kd, ok in zip(window_kinds, moved, strict=True) if ok], sig, strict=True
+            ):
+                rows["row"].append(int(r))
+                rows["kind"].append(kind)
+                rows["signals"].append(s)
+    tables = {}
+    if not rows["row"]:
+        return tables
+    idx = np.array(rows["row"])
+    sig = np.stack(rows["signals"])
+    meta = starts[idx]
+    types = meta["scenario_type"].to_numpy()
+    schema = negatives_schema(steps)
+    for typ in sorted(set(types)):
+        s = np.flatnonzero(types == typ)
+        sub = meta[s]
+        n = len(sub)
+        tables[typ] = pa.table(
+            {
+                "window_id": [f"{db.stem}/{f:06d}/{typ}" for f in sub["start_frame"]],
+                "log_name": [db.stem] * n,
+                "scenario_token": sub["scenario_token"].to_list(),
+                "scenario_tag": sub["scenario_tag"].to_list(),
+                "location": [log.location] * n,
+                "map_name": [log.map_name] * n,
+                "start_timestamp_us": sub["start_timestamp_us"].to_list(),
+                "start_frame": sub["start_frame"].to_list(),
+                "split": [split] * n,
+                "signals": pa.FixedShapeTensorArray.from_numpy_ndarray(
+                    np.ascontiguousarray(sig[s])
+                ),
+                "perturbation": [rows["kind"][i] for i in s],
+            },
+            schema=schema,
+        )
+    return tables
+
+
+def _process(args: tuple) -> tuple[str, dict[str, int], str | None]:
+    db, maps_dir, out_dir, cfg_json, split = args
+    cfg = FloraConfig.model_validate_json(cfg_json)
+    db, out_dir = Path(db), Path(out_dir)
+    marker = out_dir / "_logs" / f"{db.stem}.json"
+    fp = _fingerprint(db, cfg)
+    if marker.exists() and json.loads(marker.read_text()).get("fingerprint") == fp:
+        return db.stem, json.loads(marker.read_text())["counts"], None
+    try:
+        tables = log_negatives(db, Path(maps_dir), cfg, split)
+    except FloraInputError as exc:
+        logger.warning("skipping %s: %s", db, exc)
+        return db.stem, {}, str(exc)
+    for part in out_dir.glob(f"scenario_type=*/part-{db.stem}.parquet"):
+        if part.parent.name.split("=", 1)[1] not in tables:
+            part.unlink()
+    for typ, table in tables.items():
+        _write_atomic(
+            out_dir / f"scenario_type={typ}" / f"part-{db.stem}.parquet",
+            lambda p, t=table: pq.write_table(t, p, compression="zstd"),
+        )
+    counts = {t: tb.num_rows for t, tb in tables.items()}
+    _write_json(marker, {"fingerprint": fp, "counts": counts, "split": split})
+    return db.stem, counts, None
+
+
+def run(
+    cfg: FloraConfig,
+    *,
+    logs_dir: Path | None = None,
+    maps_dir: Path | None = None,
+    out_dir: Path | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> dict:
+    """Write the perturbed windows of every log; returns a summary (also written as JSON)."""
+    logs_dir = Path(logs_dir or cfg.path("logs"))
+    maps_dir = Path(maps_dir or cfg.path("maps"))
+    out_dir = Path(out_dir or cfg.path("negatives"))
+    dbs = sorted(logs_dir.glob("*.db"))
+    if not dbs:
+        raise FileNotFoundError(f"{logs_dir}: no *.db nuPlan logs found")
+    splits = assign_splits([d.stem for d in dbs], cfg.etl.split, cfg.etl.seed)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        (str(d), str(maps_dir), str(out_dir), cfg.model_dump_json(), splits[d.stem]) for d in dbs
+    ]
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(jobs), desc="negatives", unit="log", disable=not progress)
+    results = []
+    n_workers = min(workers or cfg.etl.workers, len(jobs))
+    if n_workers <= 1:
+        for job in jobs:
+            results.append(_process(job))
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn")) as pool:
+            for fut in as_completed([pool.submit(_process, j) for j in jobs]):
+                results.append(fut.result())
+                bar.update(1)
+    bar.close()
+    current = {d.stem for d in dbs}
+    for part in out_dir.glob("scenario_type=*/part-*.parquet"):
+        if part.stem[len("part-") :] not in current:
+            part.unlink()
+    counts: dict[str, dict[str, int]] = {}
+    for name, c, _ in sorted(results):
+        for typ, n in c.items():
+            counts.setdefault(typ, {}).setdefault(splits[name], 0)
+            counts[typ][splits[name]] += n
+    summary = {
+        "kinds": list(KINDS),
+        "counts": {t: dict(sorted(v.items())) for t, v in sorted(counts.items())},
+        "skipped_logs": {n: r for n, _, r in sorted(results) if r},
+    }
+    _write_json(out_dir / "summary.json", summary)
+    return summary
+
+
+def read_negatives(
+    out_dir: Path, scenario_type: str, split: str | None = None
+) -> tuple[np.ndarray, pl.DataFrame]:
+    """Signals [W, T, S] and metadata (incl. ``perturbation``) of one type's negatives."""
+    from features.tensors import read_windows
+
+    return read_windows(out_dir, scenario_type, split)

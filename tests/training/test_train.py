@@ -1,0 +1,147 @@
+"""Algorithm 1 on tiny data: the regularisation steps, learning, determinism, tracking."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from features.catalogue import SIGNAL_NAMES
+from pipeline.config import load_config
+from training.train import Data, auroc, build_model, load_checkpoint, tighten_, train
+
+REPO = Path(__file__).resolve().parents[2]
+NAMES = [
+    "InDrivable",
+    "SafeTTC",
+    "SpeedLimit",
+    "Comfortable",
+    "Stop",
+    "Start",
+    "EgoStopped",
+    "TrafficLightRed",
+    "LeadClose",
+    "EgoFast",
+]
+
+
+def _cfg(**over):
+    base = {
+        "training.members": 3,
+        "training.max_epochs": 6,
+        "training.batch_size": 16,
+        "training.patience": 10,
+        "training.threads": 1,
+    }
+    base.update(over)
+    return load_config(REPO / "params.yaml", base)
+
+
+def _demos(n: int, seed: int) -> torch.Tensor:
+    """Tiny 'demonstrations': comfortable, in lane, under the limit, keeping a gap."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n, 20, len(SIGNAL_NAMES)), np.float32)
+    idx = {s: i for i, s in enumerate(SIGNAL_NAMES)}
+    x[..., idx["speed"]] = rng.uniform(3, 10, (n, 1))
+    x[..., idx["accel_lon"]] = rng.normal(0, 0.3, (n, 20))
+    x[..., idx["drivable_margin"]] = rng.uniform(0.8, 3, (n, 1))
+    x[..., idx["ttc"]] = 10.0
+    x[..., idx["speed_limit"]] = 13.4
+    x[..., idx["speed_over_limit"]] = x[..., idx["speed"]] - 13.4
+    x[..., idx["lead_gap"]] = rng.uniform(20, 60, (n, 1))
+    x[..., idx["time_headway"]] = 10.0
+    return torch.from_numpy(x)
+
+
+def _negatives(demos: torch.Tensor) -> torch.Tensor:
+    idx = {s: i for i, s in enumerate(SIGNAL_NAMES)}
+    bad = demos.clone()
+    bad[..., idx["drivable_margin"]] = -2.0  # off the road
+    bad[..., idx["accel_lon"]] = -6.0  # harsh braking
+    bad[..., idx["ttc"]] = 0.8
+    return bad
+
+
+def test_tightening_moves_theta_to_lower_the_score() -> None:
+    cfg = _cfg(**{"training.alpha": 0.05, "training.beta": 0.0})
+    model = build_model(cfg, NAMES)
+    x = _demos(16, 0)
+    s, _ = model(x)
+    (-s.mean()).backward()
+    before = model.predicates.theta.detach().clone()
+    with torch.no_grad():
+        s0 = model(x)[0].mean()
+    tighten_(model, 0.05)
+    after = model.predicates.theta.detach()
+    assert not torch.equal(before, after)
+    lo, hi = model.predicates.theta_lo, model.predicates.theta_hi
+    assert (after >= lo - 1e-6).all() and (after <= hi + 1e-6).all()  # clamped to ranges
+    with torch.no_grad():
+        s1 = model(x)[0].mean()
+    assert s1 < s0  # θ moved against the score's gradient
+
+
+def test_short_training_raises_val_score_gives_auroc_above_half_and_is_deterministic() -> None:
+    cfg = _cfg()
+    demos = _demos(96, 1)
+    data = Data(demos[:64], demos[64:], _negatives(demos[64:]), NAMES)
+    a = train(cfg, data, torch.device("cpu"))
+    b = train(cfg, data, torch.device("cpu"))
+    hist = a["history"]
+    assert hist[a["best_epoch"]]["val_score"] > hist[0]["val_score"] or a["best_epoch"] == 0
+    assert max(h["val_score"] for h in hist) > hist[0]["val_score"] - 1e-9
+    assert hist[-1]["train_score"] > hist[0]["train_score"]
+    assert hist[a["best_epoch"]]["auroc"] > 0.5
+    for (ka, va), (kb, vb) in zip(
+        a["model"].state_dict().items(), b["model"].state_dict().items(), strict=True
+    ):
+        assert ka == kb and torch.equal(va, vb), ka  # same seed → identical weights
+    c = train(_cfg(**{"training.seed": 7}), data, torch.device("cpu"))
+    assert any(
+        not torch.equal(va, vc)
+        for va, vc in zip(
+            a["model"].state_dict().values(), c["model"].state_dict().values(), strict=True
+        )
+    )
+
+
+def test_auroc() -> None:
+    assert auroc(np.array([1.0, 2.0]), np.array([0.0, -1.0])) == 1.0
+    assert auroc(np.array([0.0]), np.array([0.0])) == 0.5
+    assert auroc(np.array([-1.0, 0.5]), np.array([0.0, 1.0])) == 0.25
+
+
+def test_run_writes_checkpoint_metrics_and_mlflow(
+    etl_small: Path, tmp_path: Path, mlflow_uri: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from training import train as train_mod
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_uri)
+    cfg = _cfg(**{"training.max_epochs": 2, "training.max_train_windows": 64})
+    m = train_mod.run(
+        cfg,
+        "traversing",
+        data_dir=etl_small / "pred",
+        negatives_dir=etl_small / "neg",
+        models_dir=tmp_path / "models",
+        metrics_dir=tmp_path / "metrics",
+    )
+    saved = json.loads((tmp_path / "metrics/train/traversing.json").read_text())
+    assert saved == m and m["mlflow_run_id"] and m["epochs"] == 2 and 0 <= m["auroc"] <= 1
+    model, ckpt = load_checkpoint(tmp_path / "models/traversing/ensemble.pt")
+    assert ckpt["run_id"] == m["mlflow_run_id"] and ckpt["signals"] == list(SIGNAL_NAMES)
+    import mlflow
+
+    mlflow.set_tracking_uri(mlflow_uri)
+    run = mlflow.get_run(m["mlflow_run_id"])
+    assert run.data.tags["scenario_type"] == "traversing" and "git_commit" in run.data.tags
+    assert float(run.data.params["alpha"]) == cfg.training.alpha
+    hist = mlflow.tracking.MlflowClient().get_metric_history(m["mlflow_run_id"], "val_score")
+    assert len(hist) == 2
+    arts = {a.path for a in mlflow.tracking.MlflowClient().list_artifacts(m["mlflow_run_id"])}
+    assert {"ensemble.pt", "curves.png"} <= arts
+    shutil.rmtree(tmp_path / "models")

@@ -1,0 +1,399 @@
+"""`flora train`: Algorithm 1 of the FLoRA paper for one scenario type, tracked in MLflow.
+
+    J = mean score of demonstrations; loss = −J; Adam (lr 1e−4), batch 32
+    after every step:  θ ← θ − α·sign(∂J/∂θ)          (tightening: lowers the score)
+                       w∧ ← min(w∧ + β, w_max)          (every aggregation layer's ∧ weight)
+    early stop when the val loss has not improved for `patience` epochs
+
+Positive-only: the data are demonstrations. Perturbed versions of the val windows
+(`flora negatives`) are used only to measure discrimination (AUROC), never for training.
+Outputs: ``models/<type>/ensemble.pt`` (best epoch) and ``metrics/train/<type>.json`` (with the
+MLflow run id, so DVC metrics and MLflow runs can be joined).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from features.catalogue import SIGNAL_NAMES
+from features.predicates import PredicateLayer, predicate_names
+from features.tensors import read_windows
+from pipeline.config import FloraConfig
+from training.sln import ScoringLogicNetwork
+
+logger = logging.getLogger(__name__)
+
+CHECKPOINT_VERSION = 1
+
+
+def select_device(preference: str) -> torch.device:
+    if preference == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError("training.device=cuda but no CUDA device is available")
+    if preference == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(preference)
+
+
+def build_model(cfg: FloraConfig, names: list[str]) -> ScoringLogicNetwork:
+    t = cfg.training
+    layer = PredicateLayer(
+        names, SIGNAL_NAMES, members=t.members, jitter=t.theta_jitter, seed=t.seed
+    )
+    return ScoringLogicNetwork(
+        layer,
+        members=t.members,
+        temporal_layers=t.temporal_layers,
+        hardness=t.hardness,
+        aggregation=t.aggregation,
+        seed=t.seed,
+    )
+
+
+def tighten_(model: ScoringLogicNetwork, alpha: float) -> None:
+    """θ ← θ − α·sign(∂J/∂θ) = θ + α·sign(∂loss/∂θ) (loss = −J), then clamp to the ranges."""
+    layer = model.predicates
+    with torch.no_grad():
+        if alpha > 0 and layer.theta_raw.grad is not None:
+            layer.theta_raw.add_(alpha * torch.sign(layer.theta_raw.grad))
+        layer.clamp_()
+
+
+def auroc(pos: np.ndarray, neg: np.ndarray) -> float:
+    """P(score of a demonstration > score of a perturbed plan), ties count ½ (Mann–Whitney)."""
+    if len(pos) == 0 or len(neg) == 0:
+        return float("nan")
+    allv = np.concatenate([pos, neg])
+    order = allv.argsort(kind="mergesort")
+    ranks = np.empty(len(allv))
+    sorted_v = allv[order]
+    # average ranks for ties
+    _, first, counts = np.unique(sorted_v, return_index=True, return_counts=True)
+    avg = first + (counts - 1) / 2.0 + 1
+    ranks[order] = np.repeat(avg, counts)
+    u = ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2
+    return float(u / (len(pos) * len(neg)))
+
+
+@torch.no_grad()
+def score(
+    model: ScoringLogicNetwork, x: torch.Tensor, batch: int = 512, hard: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ensemble [W] and member [W, M] scores, evaluated in batches."""
+    model.eval()
+    outs, members = [], []
+    for i in range(0, len(x), batch):
+        s, m = model(x[i : i + batch], hard=hard)
+        outs.append(s.cpu().numpy())
+        members.append(m.cpu().numpy())
+    if not outs:
+        return np.zeros(0), np.zeros((0, model.members))
+    return np.concatenate(outs), np.concatenate(members)
+
+
+@torch.no_grad()
+def trivial_members(
+    model: ScoringLogicNetwork, steps: int, samples: int = 128, seed: int = 0
+) -> np.ndarray:
+    """bool [M]: the member's crisp formula held on every random predicate input.
+
+    An empirical tautology test (the crisp formula is evaluated on ``samples`` random
+    predicate-value sequences in [−1, 1]): a member that is true on all of them almost surely
+    is ⊤. The exact, structural test is rule extraction's (`export.rules`).
+    """
+    gen = torch.Generator().manual_seed(seed)
+    p = model.predicates.num_predicates
+    dev = next(model.parameters()).device
+    x = (torch.rand(model.members, samples, steps, p, generator=gen) * 2 - 1).to(dev)
+    crisp = model.logic(x, hard=True)  # [M, samples]
+    return (crisp > 0).all(dim=1).cpu().numpy()
+
+
+@dataclass
+class Data:
+    train: torch.Tensor  # [W, T, S]
+    val: torch.Tensor
+    val_negatives: torch.Tensor
+    names: list[str]
+
+
+def load_data(
+    cfg: FloraConfig,
+    scenario_type: str,
+    data_dir: Path,
+    negatives_dir: Path | None,
+    device: torch.device,
+) -> Data:
+    train, _ = read_windows(data_dir, scenario_type, "train")
+    val, _ = read_windows(data_dir, scenario_type, "val")
+    if len(train) == 0:
+        raise ValueError(f"{data_dir}: no train windows of scenario type {scenario_type!r}")
+    cap = cfg.training.max_train_windows
+    if cap is not None and len(train) > cap:
+        keep = np.random.default_rng(cfg.training.seed).choice(len(train), cap, replace=False)
+        train = train[np.sort(keep)]
+    neg = np.zeros((0,) + train.shape[1:], np.float32)
+    if (
+        negatives_dir is not None
+        and (Path(negatives_dir) / f"scenario_type={scenario_type}").exists()
+    ):
+        neg, _ = read_windows(negatives_dir, scenario_type, "val")
+    rng = np.random.default_rng(cfg.training.seed + 1)
+    ev = cfg.training.max_eval_windows
+    if ev is not None:  # seeded subsets scored every epoch
+        if len(val) > ev:
+            val = val[np.sort(rng.choice(len(val), ev, replace=False))]
+        if len(neg) > 2 * ev:
+            neg = neg[np.sort(rng.choice(len(neg), 2 * ev, replace=False))]
+    names = predicate_names(cfg.predicates, scenario_type)
+    as_t = lambda a: torch.from_numpy(np.array(a, dtype=np.float32)).to(device)  # noqa: E731
+    return Data(as_t(train), as_t(val), as_t(neg), names)
+
+
+def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> dict:
+    """Algorithm 1. Returns the history and the best model state (val loss)."""
+    t = cfg.training
+    torch.manual_seed(t.seed)
+    model = build_model(cfg, data.names).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=t.lr)
+    gen = torch.Generator().manual_seed(t.seed)
+    history: list[dict] = []
+    best = {"val_loss": float("inf"), "epoch": -1, "state": None}
+    stale = 0
+    steps = data.train.shape[1]
+    for epoch in range(t.max_epochs):
+        model.train()
+        t0 = time.perf_counter()
+        order = torch.randperm(len(data.train), generator=gen).to(device)
+        losses = []
+        for i in range(0, len(order), t.batch_size):
+            batch = data.train[order[i : i + t.batch_size]]
+            opt.zero_grad(set_to_none=True)
+            s, _ = model(batch)
+            loss = -s.mean()
+            loss.backward()
+            opt.step()
+            tighten_(model, t.alpha)
+            model.raise_and_weights(t.beta, t.w_max)
+            losses.append(loss.item())
+        seconds = time.perf_counter() - t0
+        val_s, val_m = score(model, data.val)
+        _, val_crisp = score(model, data.val, hard=True)
+        neg_s, _ = score(model, data.val_negatives)
+        trivial = trivial_members(model, steps, seed=t.seed + epoch)
+        val_loss = -float(val_s.mean()) if len(val_s) else float("nan")
+        row = {
+            "epoch": epoch,
+            "train_loss": float(np.mean(losses)),
+            "train_score": -float(np.mean(losses)),
+            "val_loss": val_loss,
+            "val_score": -val_loss,
+            "trivial_fraction": float(trivial.mean()),
+            "fidelity": float((np.sign(val_m) == np.sign(val_crisp)).mean())
+            if len(val_m)
+            else float("nan"),
+            "auroc": auroc(val_s, neg_s),
+            "windows_per_s": len(order) / seconds,
+        }
+        history.append(row)
+        if on_epoch is not None:
+            on_epoch(row)
+        if val_loss < best["val_loss"] - 1e-6 or best["state"] is None:
+            best = {
+                "val_loss": val_loss,
+                "epoch": epoch,
+                "state": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+            }
+            stale = 0
+        else:
+            stale += 1
+            if stale >= t.patience:
+                break
+    model.load_state_dict(best["state"])
+    return {"model": model, "history": history, "best_epoch": best["epoch"]}
+
+
+def save_checkpoint(
+    path: Path,
+    model: ScoringLogicNetwork,
+    cfg: FloraConfig,
+    scenario_type: str,
+    names: list[str],
+    run_id: str | None,
+) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(
+        {
+            "version": CHECKPOINT_VERSION,
+            "scenario_type": scenario_type,
+            "predicates": names,
+            "signals": list(SIGNAL_NAMES),
+            "training": cfg.training.model_dump(),
+            "window_steps": cfg.etl.window_steps,
+            "hz": cfg.etl.hz,
+            "run_id": run_id,
+            "state_dict": {k: v.cpu() for k, v in model.state_dict().items()},
+        },
+        tmp,
+    )
+    tmp.replace(path)
+
+
+def load_checkpoint(path: Path) -> tuple[ScoringLogicNetwork, dict]:
+    """Rebuild the ensemble saved by `save_checkpoint` (CPU)."""
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    t = ckpt["training"]
+    layer = PredicateLayer(ckpt["predicates"], ckpt["signals"], members=t["members"])
+    model = ScoringLogicNetwork(
+        layer,
+        members=t["members"],
+        temporal_layers=t["temporal_layers"],
+        hardness=t["hardness"],
+        aggregation=t["aggregation"],
+        seed=t["seed"],
+    )
+    model.load_state_dict(ckpt["state_dict"])
+    model.eval()
+    return model, ckpt
+
+
+def _curves_png(history: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [h["epoch"] for h in history]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    axes[0].plot(ep, [h["train_score"] for h in history], label="train")
+    axes[0].plot(ep, [h["val_score"] for h in history], label="val")
+    axes[0].set_title("mean score")
+    axes[0].legend()
+    axes[1].plot(ep, [h["auroc"] for h in history])
+    axes[1].set_title("AUROC demos vs perturbed")
+    axes[2].plot(ep, [h["trivial_fraction"] for h in history])
+    axes[2].set_title("trivial members")
+    for ax in axes:
+        ax.set_xlabel("epoch")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run(
+    cfg: FloraConfig,
+    scenario_type: str,
+    *,
+    data_dir: Path | None = None,
+    negatives_dir: Path | None = None,
+    models_dir: Path | None = None,
+    metrics_dir: Path | None = None,
+    device: str | None = None,
+    track: bool = True,
+) -> dict:
+    """Train one scenario type's ensemble; returns the metrics written to the DVC metrics file."""
+    from pipeline.tracking import file_digest, git_commit, mlflow_client
+
+    data_dir = Path(data_dir or cfg.path("predicates"))
+    negatives_dir = Path(negatives_dir or cfg.path("negatives"))
+    models_dir = Path(models_dir or cfg.path("models"))
+    metrics_dir = Path(metrics_dir or cfg.path("metrics")) / "train"
+    torch.set_num_threads(cfg.training.threads)
+    dev = select_device(device or cfg.training.device)
+    data = load_data(cfg, scenario_type, data_dir, negatives_dir, dev)
+    t = cfg.training
+    params = {
+        "scenario_type": scenario_type,
+        "alpha": t.alpha,
+        "beta": t.beta,
+        "lr": t.lr,
+        "batch_size": t.batch_size,
+        "members": t.members,
+        "temporal_layers": t.temporal_layers,
+        "hardness": t.hardness,
+        "w_max": t.w_max,
+        "aggregation": t.aggregation,
+        "seed": t.seed,
+        "predicates": ",".join(data.names),
+        "num_predicates": len(data.names),
+        "train_windows": len(data.train),
+        "val_windows": len(data.val),
+        "val_negatives": len(data.val_negatives),
+        "device": str(dev),
+    }
+    run_id = None
+    mlflow = None
+    if track:
+        mlflow = mlflow_client(cfg)
+        active = mlflow.start_run(
+            run_name=f"train-{scenario_type}",
+            tags={
+                "scenario_type": scenario_type,
+                "git_commit": git_commit(cfg.root),
+                "data_manifest_sha256": file_digest(data_dir / "manifest.json"),
+                "stage": "train",
+            },
+        )
+        run_id = active.info.run_id
+        mlflow.log_params(params)
+    t0 = time.perf_counter()
+    try:
+        on_epoch = (
+            (
+                lambda row: mlflow.log_metrics(
+                    {k: v for k, v in row.items() if k != "epoch" and np.isfinite(v)},
+                    step=row["epoch"],
+                )
+            )
+            if mlflow
+            else None
+        )
+        result = train(cfg, data, dev, on_epoch=on_epoch)
+        model, history = result["model"], result["history"]
+        ckpt = models_dir / scenario_type / "ensemble.pt"
+        save_checkpoint(ckpt, model, cfg, scenario_type, data.names, run_id)
+        best = history[result["best_epoch"]]
+        metrics = {
+            "scenario_type": scenario_type,
+            "mlflow_run_id": run_id,
+            "epochs": len(history),
+            "best_epoch": result["best_epoch"],
+            "epochs_to_converge": result["best_epoch"] + 1,
+            "val_score": best["val_score"],
+            "train_score": best["train_score"],
+            "auroc": best["auroc"],
+            "trivial_fraction": best["trivial_fraction"],
+            "fidelity": best["fidelity"],
+            "train_windows": len(data.train),
+            "val_windows": len(data.val),
+            "train_seconds": time.perf_counter() - t0,
+            "windows_per_s": float(np.median([h["windows_per_s"] for h in history])),
+        }
+        metrics_dir.mkdir(parents=True, exist_ok=True)
+        tmp = metrics_dir / f".{scenario_type}.json.tmp"
+        tmp.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+        tmp.replace(metrics_dir / f"{scenario_type}.json")
+        if mlflow:
+            plot = models_dir / scenario_type / "curves.png"
+            _curves_png(history, plot, f"{scenario_type}: α={t.alpha:g} β={t.beta:g}")
+            mlflow.log_artifact(str(ckpt))
+            mlflow.log_artifact(str(plot))
+            mlflow.log_metrics(
+                {
+                    f"best_{k}": float(v)
+                    for k, v in metrics.items()
+                    if isinstance(v, int | float) and np.isfinite(v)
+                }
+            )
+        return metrics
+    finally:
+        if mlflow:
+            mlflow.end_run()
