@@ -70,3 +70,21 @@ stages:
       metrics:
         - metrics/train/${item}.json:
             cache: false
+  export:
+    foreach: ${scenarios.types}
+    do:
+      cmd: python -m pipeline export --scenario-type ${item}
+      deps:
+        - models/${item}/ensemble.pt
+        - data/predicates
+        - export/onnx.py
+        - export/rules.py
+        - export/rules.schema.json
+        - export/stage.py
+      outs:
+        - models/${item}/scorer.onnx
+        - models/${item}/predicates.onnx
+        - models/${item}/rules.json
+      metrics:
+        - metrics/export/${item}.json:
+            cache: false

@@ -319,6 +319,118 @@ def ablate(
     console.print(ablation.markdown(rows, scenario_type, cfg))
 
 
+@app.command("export")
+def export_cmd(
+    scenario_type: Annotated[str, typer.Option("--scenario-type", help="One of scenarios.types.")],
+    model_dir: Annotated[Path | None, typer.Option(help="Default: paths.models/<type>.")] = None,
+    no_track: Annotated[bool, typer.Option("--no-track", help="Do not log to MLflow.")] = False,
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Export a trained ensemble: scorer.onnx (checked against torch), rules.json, MLflow model."""
+    from export import stage
+
+    cfg = _config(params, overrides)
+    try:
+        m = stage.run(cfg, scenario_type, model_dir=model_dir, track=not no_track)
+    except (FileNotFoundError, ValueError, RuntimeError) as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    console.print(
+        f"{scenario_type}: ONNX max |Δ| {m['onnx_max_abs_diff']:.1e} on "
+        f"{m['parity_windows']} windows; {m['rules']} rules "
+        f"({m['condition_predicates']} condition / {m['action_predicates']} action "
+        f"predicates), {m['trivial_members']} trivial and {m['capped_members']} capped "
+        f"members; registered version {m['registered_version']}"
+    )
+
+
+rules_app = typer.Typer(help="Learned rules.", no_args_is_help=True)
+app.add_typer(rules_app, name="rules")
+
+
+@rules_app.command("show")
+def rules_show(
+    scenario_type: Annotated[str, typer.Argument(help="Scenario type (or a model dir).")],
+    members: Annotated[bool, typer.Option(help="Also each member's rules.")] = True,
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Print a type's learned rules as readable text with θ and units."""
+    from export import rules as rules_mod
+
+    cfg = _config(params, overrides)
+    path = Path(scenario_type)
+    path = (
+        path / "rules.json" if path.is_dir() else cfg.path("models") / scenario_type / "rules.json"
+    )
+    try:
+        doc = rules_mod.load(path)
+    except (FileNotFoundError, ValueError) as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    typer.echo(rules_mod.show_text(doc, members=members))
+
+
+@app.command()
+def score(
+    model_dir: Annotated[Path, typer.Option(help="e.g. models/stopping")],
+    signals: Annotated[Path, typer.Option(help="Parquet file with a `signals` tensor column.")],
+    as_json: Annotated[bool, typer.Option("--json", help="JSON instead of a table.")] = False,
+    limit: Annotated[int, typer.Option(help="At most this many candidates.")] = 50,
+) -> None:
+    """Score candidate windows with an exported scorer and explain the violated rules."""
+    import pyarrow.parquet as pq
+
+    from export.scorer import Scorer, ScorerInputError
+
+    try:
+        scorer = Scorer.load(model_dir)
+        table = pq.read_table(signals)
+        if "signals" not in table.column_names:
+            raise ScorerInputError(
+                f"{signals}: no `signals` column (expected the predicate-tensor "
+                f"layout of DESIGN §4)"
+            )
+        x = table.column("signals").combine_chunks().to_numpy_ndarray()[:limit]
+        ids = (
+            table.column("window_id").to_pylist()[:limit]
+            if "window_id" in table.column_names
+            else [str(i) for i in range(len(x))]
+        )
+        s = scorer.score(x)
+        why = scorer.explain(x) if (Path(model_dir) / "rules.json").exists() else [[] for _ in s]
+    except (FileNotFoundError, ScorerInputError, ValueError) as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    rows = [
+        {
+            "id": i,
+            "score": float(v),
+            "violations": [
+                {"rule": w.rule, "member": w.member, "robustness": w.robustness} for w in ws[:5]
+            ],
+        }
+        for i, v, ws in zip(ids, s, why, strict=True)
+    ]
+    if as_json:
+        typer.echo(json.dumps(rows, indent=2))
+        return
+    table_out = Table(title=f"{scorer.scenario_type}: {len(rows)} candidates")
+    for col in ("candidate", "score", "worst violated rules (robustness)"):
+        table_out.add_column(col)
+    for r in sorted(rows, key=lambda r: -r["score"]):
+        table_out.add_row(
+            escape(r["id"]),
+            f"{r['score']:.3f}",
+            escape(
+                "; ".join(f"{v['rule']} ({v['robustness']:.2f})" for v in r["violations"][:3])
+                or "none"
+            ),
+        )
+    console.print(table_out)
+
+
 @logs_app.command("info")
 def logs_info(
     dbs: Annotated[list[Path], typer.Argument(help="One or more nuPlan log databases (.db).")],

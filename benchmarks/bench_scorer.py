@@ -1,0 +1,86 @@
+"""Benchmark: scorer latency (one call scores all candidates) for N = 1, 15, 256 candidates,
+P = 83 predicates, M = 10 members, one thread: onnxruntime vs torch eager on the same model vs
+the crisp rules evaluated in numpy, p50/p99 in one run:
+
+    .venv/bin/python benchmarks/bench_scorer.py [--repeats 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from export import onnx as onnx_export
+from export import rules
+from features.catalogue import SIGNAL_NAMES
+from features.predicates import NAMES, PredicateLayer
+from training.sln import ScoringLogicNetwork
+
+
+def timeit(fn, repeats: int) -> np.ndarray:
+    fn()
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return np.array(out) * 1e3
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=200)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    names = list(NAMES)  # all 83
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=10, jitter=0.05)
+    model = ScoringLogicNetwork(layer, members=10, hardness=30.0, aggregation="tree").eval()
+    tmp = Path(tempfile.mkdtemp())
+    meta = {
+        "scenario_type": "bench",
+        "signal_names": SIGNAL_NAMES,
+        "window_steps": 80,
+        "hz": 20.0,
+        "training_run_id": "",
+        "predicate_names": names,
+    }
+    onnx_export.export(model, tmp, meta)
+    sess = onnx_export.session(tmp / "scorer.onnx", threads=1)
+    preds = onnx_export.session(tmp / "predicates.onnx", threads=1)
+    formula = rules.extract(model)  # the crisp ensemble formula
+    rng = np.random.default_rng(0)
+    rows = []
+    for n in (1, 15, 256):
+        x = rng.uniform(-5, 5, (n, 80, len(SIGNAL_NAMES))).astype(np.float32)
+        xt = torch.from_numpy(x)
+        onnx_t = timeit(lambda x=x: sess.run(["score"], {"signals": x}), args.repeats)
+        with torch.no_grad():
+            torch_t = timeit(lambda xt=xt: model(xt), max(args.repeats // 4, 10))
+        pv = preds.run(["predicates"], {"signals": x})[0][:, 0]  # [N, T, P] of member 0's θ
+        crisp_t = timeit(
+            lambda pv=pv: rules.evaluate_all(formula, pv, names), max(args.repeats // 4, 10)
+        )
+        for name, t in (
+            ("onnxruntime (fused graph, 1 thread)", onnx_t),
+            ("torch eager (same model, 1 thread)", torch_t),
+            ("crisp rules in numpy (ensemble formula, predicates given)", crisp_t),
+        ):
+            rows.append(
+                (n, name, np.median(t), np.percentile(t, 99), np.median(torch_t) / np.median(t))
+            )
+    print("\nP = 83, M = 10, T = 80, one thread\n")
+    head = f"| {'N':>4s} | {'implementation':58s} | {'p50 ms':>8s} | {'p99 ms':>8s} |"
+    print(f"{head} {'× vs torch':>10s} |")
+    print(f"|{'-' * 6}|{'-' * 60}|{'-' * 10}|{'-' * 10}|{'-' * 12}|")
+    for n, name, p50, p99, ratio in rows:
+        print(f"| {n:4d} | {name:58s} | {p50:8.3f} | {p99:8.3f} | {ratio:10.1f} |")
+    print("\ntarget: ONNX p50 ≤ 1 ms for N = 15 and ≥ 5× faster than torch eager")
+
+
+if __name__ == "__main__":
+    main()

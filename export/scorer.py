@@ -1,0 +1,165 @@
+"""The deployable scorer: what a planner loads to pick among candidate plans.
+
+Imports onnxruntime, numpy and `features` only (no torch: a test proves it)::
+
+    scorer = Scorer.load("models/stopping")
+    scores = scorer.score(signals)            # float32 [N], higher is better
+    why = scorer.explain(signals)             # per candidate: violated rules, worst first
+
+``signals`` float32 [N, T, S] in the channel order of the model's metadata (use
+`features.signals_for(scene, plans)`). One ``InferenceSession`` run scores all candidates; the
+session is single-threaded by default (a planner owns its threads).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class ScorerInputError(ValueError):
+    """Signals of the wrong shape, dtype, channel order, or with NaN/inf."""
+
+
+@dataclass(frozen=True)
+class Violation:
+    member: int  # -1: the ensemble's rules
+    rule: str  # rule text, e.g. "G SafeTTC → G Comfortable"
+    robustness: float  # < 0: violated (how badly)
+
+
+class Scorer:
+    """An exported ensemble (scorer.onnx) with its rules (rules.json) for explanations."""
+
+    def __init__(self, model_dir: Path, threads: int = 1) -> None:
+        import onnxruntime as ort
+
+        self.model_dir = Path(model_dir)
+        path = self.model_dir / "scorer.onnx"
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no scorer.onnx (run `flora export` first)")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        self._opts = opts
+        self._session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        meta = self._session.get_modelmeta().custom_metadata_map
+        self.metadata = dict(meta)
+        self.scenario_type = meta.get("scenario_type", "")
+        self.signal_names: tuple[str, ...] = tuple(json.loads(meta["signal_names"]))
+        self.predicate_names: tuple[str, ...] = tuple(json.loads(meta.get("predicate_names", "[]")))
+        self.window_steps = int(meta["window_steps"])
+        self.hz = float(meta["hz"])
+        self._predicates = None
+        self._rules = None
+
+    @classmethod
+    def load(cls, model_dir: Path | str, threads: int = 1) -> Scorer:
+        return cls(Path(model_dir), threads)
+
+    # ------------------------------------------------------------------ scoring
+
+    def check(self, signals: np.ndarray) -> np.ndarray:
+        """Validate ``signals``; returns a C-contiguous float32 view/copy."""
+        if not isinstance(signals, np.ndarray):
+            raise ScorerInputError(f"signals: expected a numpy array, got {type(signals).__name__}")
+        if signals.ndim != 3:
+            raise ScorerInputError(
+                f"signals: expected shape [N, {self.window_steps}, "
+                f"{len(self.signal_names)}], got {list(signals.shape)}"
+            )
+        n, t, s = signals.shape
+        if n < 1 or t != self.window_steps or s != len(self.signal_names):
+            raise ScorerInputError(
+                f"signals: expected shape [N ≥ 1, {self.window_steps}, "
+                f"{len(self.signal_names)}], got {[n, t, s]} (channels must be "
+                f"{', '.join(self.signal_names[:4])}, … in metadata order)"
+            )
+        if signals.dtype != np.float32:
+            if not np.issubdtype(signals.dtype, np.floating):
+                raise ScorerInputError(f"signals: expected float32, got {signals.dtype}")
+            signals = signals.astype(np.float32)
+        bad = ~np.isfinite(signals)
+        if bad.any():
+            cand, step, ch = np.argwhere(bad)[0]
+            raise ScorerInputError(
+                f"signals: {int(bad.sum())} NaN/inf values, first at candidate "
+                f"{cand}, step {step}, channel {ch} ({self.signal_names[ch]!r})"
+            )
+        return np.ascontiguousarray(signals)
+
+    def check_names(self, names: list[str] | tuple[str, ...]) -> None:
+        """Raise unless ``names`` is exactly the model's channel order."""
+        if tuple(names) != self.signal_names:
+            diff = next(
+                (
+                    i
+                    for i, (a, b) in enumerate(zip(names, self.signal_names, strict=False))
+                    if a != b
+                ),
+                min(len(names), len(self.signal_names)),
+            )
+            raise ScorerInputError(
+                f"signal names differ from the model's at channel {diff}: got "
+                f"{list(names)[diff : diff + 1]}, expected "
+                f"{list(self.signal_names)[diff : diff + 1]}"
+            )
+
+    def score(self, signals: np.ndarray) -> np.ndarray:
+        """Ensemble score per candidate, float32 [N] in [−1, 1] (higher = more expert-like)."""
+        return self._session.run(["score"], {"signals": self.check(signals)})[0]
+
+    def score_members(self, signals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(score [N], member_scores [N, M])."""
+        s, m = self._session.run(["score", "member_scores"], {"signals": self.check(signals)})
+        return s, m
+
+    # ------------------------------------------------------------------ explanations
+
+    def _load_rules(self) -> dict:
+        if self._rules is None:
+            from export import rules
+
+            self._rules = rules.load(self.model_dir / "rules.json")
+        return self._rules
+
+    def predicate_values(self, signals: np.ndarray) -> np.ndarray:
+        """Predicate values of each member's θ: float32 [N, M, T, P]."""
+        if self._predicates is None:
+            import onnxruntime as ort
+
+            self._predicates = ort.InferenceSession(
+                str(self.model_dir / "predicates.onnx"),
+                self._opts,
+                providers=["CPUExecutionProvider"],
+            )
+        return self._predicates.run(["predicates"], {"signals": self.check(signals)})[0]
+
+    def explain(self, signals: np.ndarray, members: bool = True) -> list[list[Violation]]:
+        """Per candidate, the crisp rules it violates (robustness < 0), worst first.
+
+        The ensemble's rules are checked with member 0's θ; with ``members`` each member's own
+        rules are checked with its own θ too.
+        """
+        from export import rules as rules_mod
+
+        doc = self._load_rules()
+        values = self.predicate_values(signals)  # [N, M, T, P]
+        names = list(self.predicate_names)
+        out: list[list[Violation]] = [[] for _ in range(values.shape[0])]
+        groups = [(-1, doc["ensemble"], 0)]
+        if members:
+            groups += [(m["index"], m, m["index"]) for m in doc["members"]]
+        for member, entry, theta_of in groups:
+            per_pred = {n: values[:, theta_of, :, i] for i, n in enumerate(names)}  # [N, T]
+            for rule in entry.get("rules", []):
+                rob = rules_mod.rule_robustness(rule, per_pred)  # [N]
+                for i in np.flatnonzero(rob < 0):
+                    out[i].append(Violation(member, rule["text"], float(rob[i])))
+        for v in out:
+            v.sort(key=lambda x: x.robustness)
+        return out

@@ -1,0 +1,159 @@
+"""`flora export`: a trained ensemble → scorer.onnx (+ predicates.onnx), rules.json, MLflow model.
+
+For one scenario type: load ``models/<type>/ensemble.pt``, export the fused ONNX graph and check
+it against torch on random and real (val) windows (≤ 1e−5, recorded), extract and simplify the
+crisp rules (``rules.json``, validated against ``export/rules.schema.json``), log the ONNX model
+to the type's MLflow training run (explicit signature with a dynamic N, explicit pip
+requirements), register it as ``flora-<type>`` with the alias ``champion``, and write
+``metrics/export/<type>.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.config import FloraConfig
+
+logger = logging.getLogger(__name__)
+
+ALIAS = "champion"  # MLflow reserves "latest"
+
+
+def _log_to_mlflow(
+    cfg: FloraConfig,
+    scenario_type: str,
+    run_id: str | None,
+    model_dir: Path,
+    members: int,
+    report: dict,
+    rules_summary: dict,
+) -> str | None:
+    """Log the ONNX model to the training run and register it; returns the model version."""
+    import onnx
+    import onnxruntime
+    from mlflow.models import ModelSignature
+    from mlflow.types import Schema, TensorSpec
+
+    from features.catalogue import NUM_SIGNALS
+    from pipeline.tracking import mlflow_client
+
+    mlflow = mlflow_client(cfg)
+    steps = cfg.etl.window_steps
+
+    signature = ModelSignature(
+        inputs=Schema([TensorSpec(np.dtype(np.float32), (-1, steps, NUM_SIGNALS), "signals")]),
+        outputs=Schema(
+            [
+                TensorSpec(np.dtype(np.float32), (-1,), "score"),
+                TensorSpec(np.dtype(np.float32), (-1, members), "member_scores"),
+            ]
+        ),
+    )
+    name = f"flora-{scenario_type}"
+    kwargs = {"run_id": run_id} if run_id else {"run_name": f"export-{scenario_type}"}
+    with mlflow.start_run(**kwargs):
+        mlflow.set_tag("exported", "true")
+        mlflow.log_metrics(
+            {
+                "onnx_max_abs_diff": report["max_abs_diff"],
+                **{f"rules_{k}": float(v) for k, v in rules_summary.items() if v is not None},
+            }
+        )
+        info = mlflow.onnx.log_model(
+            onnx.load(str(model_dir / "scorer.onnx")),
+            name="scorer",
+            signature=signature,
+            pip_requirements=[
+                f"onnxruntime=={onnxruntime.__version__}",
+                f"onnx=={onnx.__version__}",
+                f"numpy=={np.__version__}",
+            ],
+            registered_model_name=name,
+            await_registration_for=30,
+        )
+        mlflow.log_artifact(str(model_dir / "rules.json"))
+    client = mlflow.tracking.MlflowClient()
+    version = info.registered_model_version
+    if version is not None:
+        client.set_registered_model_alias(name, ALIAS, str(version))
+    return None if version is None else str(version)
+
+
+def run(
+    cfg: FloraConfig,
+    scenario_type: str,
+    *,
+    model_dir: Path | None = None,
+    data_dir: Path | None = None,
+    metrics_dir: Path | None = None,
+    track: bool = True,
+) -> dict:
+    from export import onnx as onnx_export
+    from export import rules as rules_mod
+    from features.tensors import read_windows
+    from training.train import load_checkpoint
+
+    model_dir = Path(model_dir or cfg.path("models") / scenario_type)
+    data_dir = Path(data_dir or cfg.path("predicates"))
+    metrics_dir = Path(metrics_dir or cfg.path("metrics")) / "export"
+    ckpt_path = model_dir / "ensemble.pt"
+    if not ckpt_path.exists():
+        raise FileNotFoundError(
+            f"{ckpt_path}: no trained ensemble (run `flora train "
+            f"--scenario-type {scenario_type}` first)"
+        )
+    t0 = time.perf_counter()
+    model, ckpt = load_checkpoint(ckpt_path)
+    val, _ = (
+        read_windows(data_dir, scenario_type, "val")
+        if (data_dir / f"scenario_type={scenario_type}").exists()
+        else (np.zeros((0,)), None)
+    )
+    meta = {
+        "scenario_type": scenario_type,
+        "signal_names": ckpt["signals"],
+        "window_steps": ckpt["window_steps"],
+        "hz": ckpt["hz"],
+        "training_run_id": ckpt.get("run_id"),
+        "predicate_names": ckpt["predicates"],
+    }
+    report = onnx_export.export(
+        model, model_dir, meta, real=val if len(val) else None, seed=cfg.training.seed
+    )
+    doc = rules_mod.build_rules(model, ckpt, val_signals=val[:512] if len(val) else None)
+    rules_mod.write(model_dir / "rules.json", doc)
+    summary = doc["ensemble"]["complexity"]
+    version = None
+    if track:
+        version = _log_to_mlflow(
+            cfg, scenario_type, ckpt.get("run_id"), model_dir, model.members, report, summary
+        )
+    metrics = {
+        "scenario_type": scenario_type,
+        "onnx_max_abs_diff": report["max_abs_diff"],
+        "onnx_max_abs_diff_predicates": report["max_abs_diff_predicates"],
+        "parity_windows": report["checked_windows"],
+        "real_windows": report["real_windows"],
+        "rules": summary["rules"],
+        "condition_predicates": summary["conditions"],
+        "action_predicates": summary["actions"],
+        "ensemble_trivial": doc["ensemble"]["trivial"],
+        "trivial_members": sum(bool(m["trivial"]) for m in doc["members"]),
+        "capped_members": sum(bool(m["cnf_capped"]) for m in doc["members"]),
+        "registered_version": version,
+        "mlflow_run_id": ckpt.get("run_id"),
+        "export_seconds": time.perf_counter() - t0,
+    }
+    fid = doc["ensemble"].get("fidelity") or {}
+    if fid:
+        metrics["fidelity_sign_agreement"] = fid.get("sign_agreement")
+    metrics_dir.mkdir(parents=True, exist_ok=True)
+    tmp = metrics_dir / f".{scenario_type}.json.tmp"
+    tmp.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    tmp.replace(metrics_dir / f"{scenario_type}.json")
+    return metrics

@@ -1,0 +1,155 @@
+"""ONNX export and the deployable scorer: parity, metadata, explanations, bad input, no torch."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from features.catalogue import SIGNAL_INDEX, SIGNAL_NAMES
+from features.predicates import PredicateLayer
+from training.sln import ScoringLogicNetwork
+
+REPO = Path(__file__).resolve().parents[2]
+BIG = 10.0
+
+
+def _drive_safely_network() -> ScoringLogicNetwork:
+    """Hand-set: G InDrivable ∧ G SafeTTC (the rules ⊤ → G InDrivable, ⊤ → G SafeTTC)."""
+    layer = PredicateLayer(["InDrivable", "SafeTTC"], SIGNAL_NAMES, members=2)
+    net = ScoringLogicNetwork(
+        layer, members=2, temporal_layers=2, aggregation="tree", hardness=30.0
+    )
+    with torch.no_grad():
+        net.temporal[0].gate.copy_(torch.tensor([[0.0, 0.0, BIG]] * 2).expand(2, 2, 3))
+        net.temporal[1].gate.copy_(torch.tensor([[BIG, 0.0, 0.0]] * 2).expand(2, 2, 3))
+        net.propositional.neg.fill_(BIG)
+        net.propositional.gate.copy_(torch.tensor([BIG, 0.0]).expand(2, 1, 2))
+        net.ensemble.gate.copy_(torch.tensor([BIG, 0.0]).expand(1, 1, 2))
+    return net.eval()
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, ScoringLogicNetwork]:
+    from export import onnx as onnx_export
+    from export import rules
+
+    out = tmp_path_factory.mktemp("model")
+    net = _drive_safely_network()
+    meta = {
+        "scenario_type": "following",
+        "signal_names": SIGNAL_NAMES,
+        "window_steps": 80,
+        "hz": 20.0,
+        "training_run_id": "run-123",
+        "predicate_names": ["InDrivable", "SafeTTC"],
+    }
+    report = onnx_export.export(net, out, meta)
+    assert report["max_abs_diff"] <= 1e-5
+    ckpt = {
+        "scenario_type": "following",
+        "predicates": ["InDrivable", "SafeTTC"],
+        "signals": list(SIGNAL_NAMES),
+        "window_steps": 80,
+        "hz": 20.0,
+        "run_id": "run-123",
+        "training": {"members": 2, "temporal_layers": 2, "aggregation": "tree", "hardness": 30.0},
+    }
+    rules.write(out / "rules.json", rules.build_rules(net, ckpt))
+    return out, net
+
+
+def _windows(n: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n, 80, len(SIGNAL_NAMES)), np.float32)
+    x[..., SIGNAL_INDEX["drivable_margin"]] = rng.uniform(0.5, 3.0, (n, 1))
+    x[..., SIGNAL_INDEX["ttc"]] = rng.uniform(4.0, 10.0, (n, 1))
+    return x
+
+
+def test_parity_on_n_1_and_37_and_metadata(exported) -> None:
+    import onnx
+
+    from export.onnx import session
+
+    out, net = exported
+    sess = session(out / "scorer.onnx")
+    for n in (1, 37):
+        x = np.random.default_rng(n).uniform(-5, 5, (n, 80, len(SIGNAL_NAMES))).astype(np.float32)
+        s, m = sess.run(["score", "member_scores"], {"signals": x})
+        with torch.no_grad():
+            ts, tm = net(torch.from_numpy(x))
+        assert s.shape == (n,) and m.shape == (n, 2)
+        assert np.abs(s - ts.numpy()).max() <= 1e-5 and np.abs(m - tm.numpy()).max() <= 1e-5
+    proto = onnx.load(str(out / "scorer.onnx"))
+    meta = {p.key: p.value for p in proto.metadata_props}
+    assert {
+        "scenario_type",
+        "signal_names",
+        "window_steps",
+        "hz",
+        "schema_version",
+        "training_run_id",
+    } <= set(meta)
+    assert (
+        json.loads(meta["signal_names"]) == list(SIGNAL_NAMES)
+        and meta["training_run_id"] == "run-123"
+    )
+    assert proto.opset_import[0].version >= 18
+    onnx.checker.check_model(proto, full_check=True)
+
+
+def test_explain_names_in_drivable_for_a_candidate_leaving_the_road(exported) -> None:
+    from export.scorer import Scorer
+
+    out, _ = exported
+    scorer = Scorer.load(out)
+    x = _windows(3)
+    x[1, 40:, SIGNAL_INDEX["drivable_margin"]] = np.linspace(0.0, -3.0, 40)  # leaves the road
+    s = scorer.score(x)
+    assert s.dtype == np.float32 and s.shape == (3,) and s[1] < s[0] and s[1] < s[2]
+    why = scorer.explain(x)
+    assert why[0] == [] and why[2] == []
+    texts = [v.rule for v in why[1]]
+    assert texts and all("InDrivable" in t for t in texts), texts
+    assert why[1][0].robustness < 0 and why[1] == sorted(why[1], key=lambda v: v.robustness)
+
+
+def test_bad_input_gives_clear_errors(exported) -> None:
+    from export.scorer import Scorer, ScorerInputError
+
+    scorer = Scorer.load(exported[0])
+    with pytest.raises(ScorerInputError, match=r"expected shape \[N ≥ 1, 80, 62\]"):
+        scorer.score(np.zeros((2, 79, len(SIGNAL_NAMES)), np.float32))
+    with pytest.raises(ScorerInputError, match=r"\[N, 80, 62\]"):
+        scorer.score(np.zeros((80, len(SIGNAL_NAMES)), np.float32))
+    bad = _windows(2)
+    bad[1, 7, SIGNAL_INDEX["ttc"]] = np.nan
+    with pytest.raises(ScorerInputError, match=r"candidate 1, step 7, channel .*'ttc'"):
+        scorer.score(bad)
+    with pytest.raises(ScorerInputError, match="float32"):
+        scorer.score(np.zeros((1, 80, len(SIGNAL_NAMES)), np.int64))
+    with pytest.raises(ScorerInputError, match="channel 0"):
+        scorer.check_names(["x", *SIGNAL_NAMES[1:]])
+    with pytest.raises(FileNotFoundError, match="scorer.onnx"):
+        Scorer.load(exported[0] / "nowhere")
+
+
+def test_the_scorer_runtime_does_not_import_torch(exported) -> None:
+    code = (
+        "import sys, numpy as np; from export.scorer import Scorer; "
+        f"s = Scorer.load({str(exported[0])!r}); "
+        "x = np.zeros((2, 80, 62), np.float32); x[..., 8] = 1; x[..., 35] = 10; "
+        "print(s.score(x).shape, len(s.explain(x))); "
+        "assert 'torch' not in sys.modules, 'torch was imported'"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert "(2,) 2" in out.stdout
