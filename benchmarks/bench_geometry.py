@@ -51,8 +51,9 @@ def points_near_roads(index: MapIndex, count: int, seed: int) -> tuple[np.ndarra
     sample = rng.integers(0, len(index.sample_s), count)
     heading = index.sample_heading[sample]
     lateral = rng.normal(0.0, 1.5, count)
-    xy = index.sample_xy[sample] + lateral[:, None] * np.column_stack([-np.sin(heading),
-                                                                       np.cos(heading)])
+    xy = index.sample_xy[sample] + lateral[:, None] * np.column_stack(
+        [-np.sin(heading), np.cos(heading)]
+    )
     return xy + rng.normal(0.0, 0.3, (count, 2)), heading + rng.normal(0.0, 0.1, count)
 
 
@@ -86,18 +87,21 @@ def main() -> None:
         for region in REGIONS:
             start = time.perf_counter()
             index.region_grid(region)
-            build[f"{region} grid (cap {REGION_CAPS_M[region]:g} m)"] = (
-                time.perf_counter() - start)
-        print(f"map {m.name}: {m.n_lanes} lanes, {m.n_nodes - m.n_lanes} connectors, "
-              f"{len(index.sample_s)} baseline samples")
+            build[f"{region} grid (cap {REGION_CAPS_M[region]:g} m)"] = time.perf_counter() - start
+        print(
+            f"map {m.name}: {m.n_lanes} lanes, {m.n_nodes - m.n_lanes} connectors, "
+            f"{len(index.sample_s)} baseline samples"
+        )
         print("\n| build | s |\n|---|---:|")
         for part, seconds in build.items():
             print(f"| {part} | {seconds:.2f} |")
         print(f"| **total** | **{sum(build.values()):.2f}** |")
 
         xy, heading = points_near_roads(index, args.points, seed=0)
-        print(f"\n{args.points} points near roads; p50 of {args.repeat} calls (index) and "
-              f"{args.repeat_reference} (reference), same run\n")
+        print(
+            f"\n{args.points} points near roads; p50 of {args.repeat} calls (index) and "
+            f"{args.repeat_reference} (reference), same run\n"
+        )
         print("| query | index ms | reference ms | speed-up | accuracy |\n|---|---:|---:|---:|---|")
         for region in REGIONS:
             exact = m.drivable_area if region == "drivable" else m.region(region)
@@ -107,8 +111,10 @@ def main() -> None:
             want = np.clip(exact.signed_distance(xy), -cap, cap)
             error = np.abs(index.signed_distance(region, xy) - want).max()
             inside = int((np.abs(want) < cap).sum())
-            print(f"| signed_distance {region} | {ours:.3f} | {ref:.1f} | {ref / ours:.0f}× | "
-                  f"max err {error:.1e} m ({inside} within ±{cap:g} m) |")
+            print(
+                f"| signed_distance {region} | {ours:.3f} | {ref:.1f} | {ref / ours:.0f}× | "
+                f"max err {error:.1e} m ({inside} within ±{cap:g} m) |"
+            )
 
         def reference_locate() -> None:
             node = m.lanes_at(xy, heading_rad=heading)
@@ -123,19 +129,23 @@ def main() -> None:
         ok = (fix.node == want) & in_lane
         s, lateral, _ = m.project_to_baseline(want[ok], xy[ok])
         error = max(np.abs(fix.s[ok] - s).max(), np.abs(fix.lateral[ok] - lateral).max())
-        print(f"| locate (vs lanes_at + project_to_baseline) | {ours:.3f} | {ref:.1f} | "
-              f"{ref / ours:.0f}× | same node for {agree.mean():.2%} of the {in_lane.sum()} "
-              f"points in a lane, s/lateral max err {error:.1e} m there; "
-              f"{int((fix.node[~in_lane] >= 0).sum())} of {int((~in_lane).sum())} points "
-              f"in no lane get one within {LOCATE_RADIUS_M:g} m |")
+        print(
+            f"| locate (vs lanes_at + project_to_baseline) | {ours:.3f} | {ref:.1f} | "
+            f"{ref / ours:.0f}× | same node for {agree.mean():.2%} of the {in_lane.sum()} "
+            f"points in a lane, s/lateral max err {error:.1e} m there; "
+            f"{int((fix.node[~in_lane] >= 0).sum())} of {int((~in_lane).sum())} points "
+            f"in no lane get one within {LOCATE_RADIUS_M:g} m |"
+        )
 
         node, s = fix.node, fix.s
         route = index.route_mask([str(r) for r in dict.fromkeys(index.roadblock_fid[:20])])
         for label, fn in [
             ("lane_frame", lambda: index.lane_frame(node, s)),
             ('dist_ahead "stop_line"', lambda: index.dist_ahead("stop_line", node, s)),
-            ('dist_ahead "crosswalk" (route)',
-             lambda: index.dist_ahead("crosswalk", node, s, route_mask=route)),
+            (
+                'dist_ahead "crosswalk" (route)',
+                lambda: index.dist_ahead("crosswalk", node, s, route_mask=route),
+            ),
             ("route_dist_to_end", lambda: index.route_dist_to_end(route, node, s)),
             ("next_connector", lambda: index.next_connector(node)),
             ("curvature_ahead", lambda: index.curvature_ahead(fix.sample)),
