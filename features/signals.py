@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 
 from features.catalogue import (
     DIST_CAP_M,
@@ -147,10 +148,18 @@ class Scene:
         a = self.agents
         sl = slice(first, first + steps)
         keep = np.flatnonzero(a.valid[sl].any(0))
-        sub = AgentTracks(a.x[sl][:, keep], a.y[sl][:, keep], a.heading[sl][:, keep],
-                          a.vx[sl][:, keep], a.vy[sl][:, keep], a.valid[sl][:, keep],
-                          a.length[keep], a.width[keep], a.category[keep],
-                          a.on_crosswalk[sl][:, keep])
+        sub = AgentTracks(
+            a.x[sl][:, keep],
+            a.y[sl][:, keep],
+            a.heading[sl][:, keep],
+            a.vx[sl][:, keep],
+            a.vy[sl][:, keep],
+            a.valid[sl][:, keep],
+            a.length[keep],
+            a.width[keep],
+            a.category[keep],
+            a.on_crosswalk[sl][:, keep],
+        )
         lights = {k: v[sl] for k, v in self.lights.items()}
         return Scene(self.index, sub, self.dt_s, lights, self.route_mask)
 
@@ -317,7 +326,13 @@ def _map_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
         ("in_crosswalk", "crosswalks"),
         ("in_carpark", "carpark_areas"),
     ):
-        d = idx.signed_distance(region, centre, cap=REGION_CAP_M)
+        d = np.full(len(centre), -REGION_CAP_M)
+        # the grid query only for points that can be within the cap of a feature's box
+        reach = np.flatnonzero(
+            _near_boxes(idx, region, centre, REGION_CAP_M + FOOTPRINT_HALF_DIAGONAL_M)
+        )
+        if len(reach):
+            d[reach] = idx.signed_distance(region, centre[reach], cap=REGION_CAP_M)
         near = np.flatnonzero(np.abs(d) < FOOTPRINT_HALF_DIAGONAL_M + 0.5)
         if len(near):
             dc = idx.signed_distance(region, corner_pts[near].reshape(-1, 2), cap=REGION_CAP_M)
@@ -364,6 +379,24 @@ def _map_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
     turn = np.where(nxt >= 0, idx.turn[np.maximum(nxt, 0)], 0)
     _put(out, "route_turn", turn)
     _put(out, "lateral_from_start_lane", lateral_from_start(idx, node, lateral, width))
+
+
+def _near_boxes(idx: MapIndex, region: str, xy: np.ndarray, margin: float) -> np.ndarray:
+    """bool [P]: the point lies within ``margin`` of some feature's bounding box of the layer."""
+    cache = idx.__dict__.setdefault("_feature_boxes", {})
+    if region not in cache:
+        geoms = idx.map.layer(region).geometry
+        cache[region] = shapely.bounds(geoms).reshape(-1, 4) if len(geoms) else np.zeros((0, 4))
+    boxes = cache[region]  # [F, 4] xmin, ymin, xmax, ymax
+    if len(boxes) == 0:
+        return np.zeros(len(xy), bool)
+    x, y = xy[:, :1], xy[:, 1:2]
+    return (
+        (x > boxes[:, 0] - margin)
+        & (x < boxes[:, 2] + margin)
+        & (y > boxes[:, 1] - margin)
+        & (y < boxes[:, 3] + margin)
+    ).any(-1)
 
 
 def _next_nonneg(a: np.ndarray) -> np.ndarray:
