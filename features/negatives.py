@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import json
 import logging
-import multiprocessing as mp
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -26,11 +24,18 @@ import pyarrow.parquet as pq
 from etl.errors import FloraInputError
 from etl.nuplan_db import read_log
 from etl.nuplan_map import load_map
-from etl.scenarios import assign_splits, window_starts
+from etl.scenarios import window_starts
 from features.perturbations import KINDS, perturb
 from features.scenes import ego_plan, log_scene
 from features.signals import Plans, signals_for
-from features.tensors import _fingerprint, _write_atomic, _write_json, parquet_schema
+from features.tensors import (
+    _fingerprint,
+    _write_atomic,
+    _write_json,
+    log_jobs,
+    map_logs,
+    parquet_schema,
+)
 from pipeline.config import FloraConfig
 
 logger = logging.getLogger(__name__)
@@ -165,32 +170,9 @@ def run(
     progress: bool = True,
 ) -> dict:
     """Write the perturbed windows of every log; returns a summary (also written as JSON)."""
-    logs_dir = Path(logs_dir or cfg.path("logs"))
-    maps_dir = Path(maps_dir or cfg.path("maps"))
     out_dir = Path(out_dir or cfg.path("negatives"))
-    dbs = sorted(logs_dir.glob("*.db"))
-    if not dbs:
-        raise FileNotFoundError(f"{logs_dir}: no *.db nuPlan logs found")
-    splits = assign_splits([d.stem for d in dbs], cfg.etl.split, cfg.etl.seed)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    jobs = [
-        (str(d), str(maps_dir), str(out_dir), cfg.model_dump_json(), splits[d.stem]) for d in dbs
-    ]
-    from tqdm import tqdm
-
-    bar = tqdm(total=len(jobs), desc="negatives", unit="log", disable=not progress)
-    results = []
-    n_workers = min(workers or cfg.etl.workers, len(jobs))
-    if n_workers <= 1:
-        for job in jobs:
-            results.append(_process(job))
-            bar.update(1)
-    else:
-        with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn")) as pool:
-            for fut in as_completed([pool.submit(_process, j) for j in jobs]):
-                results.append(fut.result())
-                bar.update(1)
-    bar.close()
+    dbs, splits, jobs = log_jobs(cfg, logs_dir, maps_dir, out_dir)
+    results = map_logs(_process, jobs, workers or cfg.etl.workers, "negatives", progress)
     current = {d.stem for d in dbs}
     for part in out_dir.glob("scenario_type=*/part-*.parquet"):
         if part.stem[len("part-") :] not in current:

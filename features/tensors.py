@@ -241,36 +241,56 @@ def run(
     progress: bool = True,
 ) -> dict:
     """Process every ``*.db`` under ``logs_dir``; returns (and writes) the manifest."""
+    out_dir = Path(out_dir or cfg.path("predicates"))
+    dbs, splits, jobs = log_jobs(cfg, logs_dir, maps_dir, out_dir)
+    results: list[LogResult] = map_logs(
+        _process, jobs, workers or cfg.etl.workers, "etl logs", progress
+    )
+    results.sort(key=lambda r: r.log_name)
+    _remove_stale(out_dir, {d.stem for d in dbs})
+    manifest = _manifest(cfg, results)
+    _write_json(out_dir / "manifest.json", manifest)
+    return manifest
+
+
+def log_jobs(
+    cfg: FloraConfig, logs_dir: Path | None, maps_dir: Path | None, out_dir: Path
+) -> tuple[list[Path], dict[str, str], list[tuple]]:
+    """The logs under ``logs_dir``, their splits (by log) and one worker job per log."""
     logs_dir = Path(logs_dir or cfg.path("logs"))
     maps_dir = Path(maps_dir or cfg.path("maps"))
-    out_dir = Path(out_dir or cfg.path("predicates"))
     dbs = sorted(logs_dir.glob("*.db"))
     if not dbs:
         raise FileNotFoundError(f"{logs_dir}: no *.db nuPlan logs found")
     splits = assign_splits([d.stem for d in dbs], cfg.etl.split, cfg.etl.seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     cfg_json = cfg.model_dump_json()
-    jobs = [(str(d), str(maps_dir), str(out_dir), cfg_json, splits[d.stem]) for d in dbs]
-    results: list[LogResult] = []
+    return (
+        dbs,
+        splits,
+        [(str(d), str(maps_dir), str(out_dir), cfg_json, splits[d.stem]) for d in dbs],
+    )
+
+
+def map_logs(worker, jobs: list[tuple], workers: int, desc: str, progress: bool) -> list:
+    """Run ``worker`` on every job, in a spawn-based process pool when ``workers`` > 1 (fork
+    after polars ran in the parent can deadlock), with a progress bar."""
     from tqdm import tqdm
 
-    bar = tqdm(total=len(jobs), desc="etl logs", unit="log", disable=not progress)
-    n_workers = min(workers or cfg.etl.workers, len(jobs))
+    results = []
+    bar = tqdm(total=len(jobs), desc=desc, unit="log", disable=not progress)
+    n_workers = min(workers, len(jobs))
     if n_workers <= 1:
         for job in jobs:
-            results.append(_process(job))
+            results.append(worker(job))
             bar.update(1)
     else:
         with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn")) as pool:
-            for fut in as_completed([pool.submit(_process, j) for j in jobs]):
+            for fut in as_completed([pool.submit(worker, j) for j in jobs]):
                 results.append(fut.result())
                 bar.update(1)
     bar.close()
-    results.sort(key=lambda r: r.log_name)
-    _remove_stale(out_dir, {d.stem for d in dbs})
-    manifest = _manifest(cfg, results)
-    _write_json(out_dir / "manifest.json", manifest)
-    return manifest
+    return results
 
 
 def _remove_stale(out_dir: Path, current: set[str]) -> None:
