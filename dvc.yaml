@@ -88,3 +88,56 @@ stages:
       metrics:
         - metrics/export/${item}.json:
             cache: false
+  critic:
+    foreach: ${scenarios.types}
+    do:
+      cmd: python -m pipeline critic --scenario-type ${item}
+      deps:
+        - data/predicates
+        - data/negatives
+        - evaluation/critic.py
+        - export/onnx.py
+      params:
+        - critic
+      outs:
+        - models/${item}/critic.onnx
+      metrics:
+        - metrics/critic/${item}.json:
+            cache: false
+  evaluate:
+    cmd: python -m pipeline evaluate
+    deps:
+      - data/synth/logs
+      - data/synth/maps
+      - data/predicates
+      - models
+      - evaluation/proposals.py
+      - evaluation/simulator.py
+      - evaluation/metrics.py
+      - evaluation/scorers.py
+      - evaluation/stage.py
+      - features/signals.py
+      - features/geometry.py
+    params:
+      - evaluation
+      - etl
+    outs:
+      - reports/eval_scenarios.json
+    metrics:
+      - metrics/eval.json:
+          cache: false
+  report:
+    cmd: python -m pipeline report
+    deps:
+      - metrics/eval.json
+      - reports/eval_scenarios.json
+      - models
+      - metrics/train
+      - metrics/critic
+      - evaluation/report.py
+    params:
+      - evaluation
+    outs:
+      - reports/report.html
+      - reports/report.md
+      - reports/figures

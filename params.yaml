@@ -101,8 +101,9 @@ training:
   aggregation: tree            # tree (log depth) | chain (the paper's left fold); see benchmarks/bench_training.py
   lr: 1.0e-2                   # Adam. DESIGN's 1e-4 learns nothing in this budget (~500 steps): measured
   batch_size: 32
-  alpha: 1.0e-4                # θ ← θ − α·sign(∂J/∂θ) after every step (tightening); ×10 DESIGN's for ~10× fewer steps
-  beta: 1.0e-2                 # w∧ ← min(w∧ + β, w_max) after every step; ×10 DESIGN's likewise
+  alpha: 1.0e-3                # θ ← θ − α·sign(∂J/∂θ) after every step (tightening). α/lr = 0.1 as in DESIGN (1e-5 / 1e-4)
+  beta: 1.0e-1                 # w∧ ← min(w∧ + β, w_max) after every step. β/lr = 10 as in DESIGN (1e-3 / 1e-4):
+                               # at β = lr Adam's ∨-logit growth cancels β and 80–100 % of members were trivial (measured)
   w_max: 2.0                   # cap of the ∧ gate logit
   max_epochs: 12
   patience: 10                 # early stop: epochs without a better val loss
@@ -113,3 +114,35 @@ training:
   device: auto                 # auto | cpu | cuda
   threads: 1                   # torch intra-op threads (2 threads on a busy 2-core box ran 25× slower: OpenMP spin-waits)
   experiment: flora            # MLflow experiment
+
+critic:                        # neural-critic baseline (NC): a re-creation trained on the same windows
+  hidden: 64
+  lr: 1.0e-3
+  batch_size: 64
+  max_epochs: 30
+  patience: 5
+  max_train_windows: 2000      # positives per type; negatives are the train perturbations of data/negatives
+  seed: 0
+  threads: 1
+
+evaluation:
+  proposals:
+    speed_fractions: [0.2, 0.4, 0.6, 0.8, 1.0]   # × speed limit, IDM along the route centre line (PDM-style)
+    lateral_offsets_m: [-1.0, 0.0, 1.0]
+    horizon_s: 4.0
+    at_accels_mps2: [-4.0, -2.0, -1.0, 0.0, 1.0] # acceleration-time sampler (proposer ablation)
+    at_durations_s: [1.0, 2.0, 4.0]
+  num_proposals: 15            # 3..30 (a subset / refinement of the grid above)
+  proposer: pdm                # pdm | at
+  scenario_s: 15.0             # closed-loop seconds per scenario
+  replan_hz: 10.0              # 20 | 10 | 5
+  split: test                  # the held-out logs (val for development; never tune on test)
+  scenarios_per_type: 2        # scenarios per type (seeded pick; never tuned on); 2 keeps `dvc repro` short
+  scorers: [sln, er, nc]
+  modes: [non_reactive, reactive]
+  ablation_scenarios_per_type: 1
+  ablation_num_proposals: [3, 5, 10, 15, 20, 30]
+  ablation_replan_hz: [20.0, 10.0, 5.0]
+  ablation_proposers: [pdm, at]
+  seed: 0
+  workers: 2

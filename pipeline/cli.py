@@ -345,6 +345,81 @@ def export_cmd(
     )
 
 
+@app.command()
+def critic(
+    scenario_type: Annotated[str, typer.Option("--scenario-type", help="One of scenarios.types.")],
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Train the neural-critic baseline (NC, a re-creation) of one type: models/<type>/critic.onnx
+    and metrics/critic/<type>.json."""
+    from evaluation import critic as critic_mod
+
+    cfg = _config(params, overrides)
+    try:
+        m = critic_mod.run(cfg, scenario_type)
+    except (FileNotFoundError, ValueError, RuntimeError) as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    console.print(
+        f"{scenario_type}: NC val AUROC {m['val_auroc']:.3f} after {m['epochs']} epochs "
+        f"(best {m['best_epoch']}); ONNX max |Δ| {m['parity']['max_abs_diff']:.1e}"
+    )
+
+
+@app.command()
+def evaluate(
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Closed-loop evaluation on held-out test scenarios: SLN / crisp / ER / NC, CLS-NR and
+    CLS-R, ablations; metrics/eval.json and reports/eval_scenarios.json."""
+    from evaluation import stage as eval_stage
+
+    cfg = _config(params, overrides)
+    try:
+        summary = eval_stage.run(cfg)
+    except (FileNotFoundError, ValueError) as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    table = Table(title="closed-loop score (nuPlan CLS), mean over test scenarios")
+    table.add_column("type")
+    h = summary["headline"]
+    scorers = sorted(h["cls_nr"])
+    for s in scorers:
+        table.add_column(f"{s} NR", justify="right")
+        table.add_column(f"{s} R", justify="right")
+    table.add_column("expert", justify="right")
+    fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+    for typ, e in summary["per_type"].items():
+        table.add_row(typ, *[fmt(e[m].get(s)) for s in scorers for m in ("cls_nr", "cls_r")],
+                      fmt(e["expert"]))
+    table.add_row("[bold]all[/bold]", *[fmt(h[m].get(s)) for s in scorers
+                                        for m in ("cls_nr", "cls_r")], fmt(h["expert"]))
+    console.print(table)
+    speed = summary["speed"]["x_realtime_per_core"]
+    console.print("× real time per core: " + ", ".join(f"{k} {v:.1f}" for k, v in speed.items())
+                  + f"; {summary['wall_s']:.0f} s in all")
+
+
+@app.command()
+def report(
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Write reports/report.html and reports/report.md: Table II, ablations, learned θ,
+    training curves and bird's-eye plots of evaluated scenarios."""
+    from evaluation import report as report_mod
+
+    cfg = _config(params, overrides)
+    try:
+        paths = report_mod.run(cfg)
+    except (FileNotFoundError, ValueError) as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    console.print("wrote " + ", ".join(str(p) for p in paths))
+
+
 rules_app = typer.Typer(help="Learned rules.", no_args_is_help=True)
 app.add_typer(rules_app, name="rules")
 

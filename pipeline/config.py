@@ -130,6 +130,52 @@ class TrainingConfig(_Section):
     experiment: str = "flora"
 
 
+class CriticConfig(_Section):
+    """The neural-critic baseline (NC, DESIGN §7): a small network trained on the same windows
+    with perturbed plans as negatives. A re-creation, not the paper's model."""
+
+    hidden: int = Field(64, ge=4, description="width of the per-step encoder and the head")
+    lr: float = Field(1e-3, gt=0)
+    batch_size: int = Field(64, ge=1)
+    max_epochs: int = Field(30, ge=1)
+    patience: int = Field(5, ge=1, description="early stop: epochs without a better val loss")
+    max_train_windows: int | None = Field(2000, ge=1, description="positives per type (None = all)")
+    seed: int = 0
+    threads: int = Field(1, ge=1)
+
+
+class ProposalsConfig(_Section):
+    """Candidate trajectories (DESIGN §7)."""
+
+    speed_fractions: list[float] = [0.2, 0.4, 0.6, 0.8, 1.0]  # × speed limit (PDM-style)
+    lateral_offsets_m: list[float] = [-1.0, 0.0, 1.0]
+    horizon_s: float = Field(4.0, gt=0)
+    # acceleration-time sampler (proposer ablation): constant a_lon for a duration, then hold
+    at_accels_mps2: list[float] = [-4.0, -2.0, -1.0, 0.0, 1.0]
+    at_durations_s: list[float] = [1.0, 2.0, 4.0]
+
+
+class EvaluationConfig(_Section):
+    """Closed-loop evaluation on the held-out test logs (DESIGN §7)."""
+
+    proposals: ProposalsConfig = ProposalsConfig()
+    num_proposals: int = Field(15, ge=3, le=30, description="PDM-style proposals per re-plan")
+    proposer: Literal["pdm", "at"] = "pdm"
+    scenario_s: float = Field(15.0, gt=0, description="closed-loop length of one scenario")
+    replan_hz: float = Field(10.0, gt=0, description="20, 10 or 5 Hz")
+    split: Literal["test", "val", "train"] = "test"  # held-out logs; never tune on test
+    scenarios_per_type: int = Field(3, ge=1, description="test scenarios per type (seeded pick)")
+    scorers: list[Literal["sln", "crisp", "er", "nc"]] = ["sln", "er", "nc"]
+    modes: list[Literal["non_reactive", "reactive"]] = ["non_reactive", "reactive"]
+    # ablations run the SLN scorer, non-reactive, on this many scenarios per type
+    ablation_scenarios_per_type: int = Field(1, ge=0)
+    ablation_num_proposals: list[int] = [3, 5, 10, 15, 20, 30]
+    ablation_replan_hz: list[float] = [20.0, 10.0, 5.0]
+    ablation_proposers: list[Literal["pdm", "at"]] = ["pdm", "at"]
+    seed: int = 0
+    workers: int = Field(2, ge=1, description="spawn-based worker processes (one per scenario)")
+
+
 class FloraConfig(_Section):
     """The whole pipeline's configuration (params.yaml)."""
 
@@ -139,6 +185,8 @@ class FloraConfig(_Section):
     etl: EtlConfig = EtlConfig()
     training: TrainingConfig = TrainingConfig()
     predicates: PredicatesConfig = PredicatesConfig()
+    critic: CriticConfig = CriticConfig()
+    evaluation: EvaluationConfig = EvaluationConfig()
     root: Path = Field(Path("."), exclude=True, description="directory of params.yaml")
 
     def path(self, name: str) -> Path:

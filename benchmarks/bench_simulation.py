@@ -1,0 +1,105 @@
+"""Benchmark: closed-loop simulation speed (× real time per core) with 15 PDM-style proposals,
+re-planning at 10 Hz, for each scorer, with the time split between proposals, signals,
+scoring and simulation. One process, one thread (onnxruntime and numpy):
+
+    .venv/bin/python benchmarks/bench_simulation.py [--scenarios 3] [--scenario-type stopping]
+
+Scenarios are 15 s from the synthetic logs of params.yaml (paths.logs) and the scorers are the
+type's exported models (paths.models): run `dvc repro` first. Where a model is missing an
+untrained SLN of the type's predicates is exported on the fly (same graph size, same latency).
+The ratio column compares each scorer's speed with the expert-rules scorer measured in the
+same run (ER needs no model: its cost is the planner's floor). Target: SLN ≥ 10× real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+from etl.nuplan_db import read_log
+from etl.nuplan_map import load_map
+from evaluation.proposals import EgoState
+from evaluation.scorers import ExpertRules, SlnScorer, make_scorer
+from evaluation.simulator import SimConfig, simulate
+from features.scenes import log_scene
+from pipeline.config import load_config
+
+
+def _sln_dir(cfg, typ: str) -> Path:
+    d = cfg.path("models") / typ
+    if (d / "scorer.onnx").exists():
+        return d
+    import torch
+
+    from export import onnx as onnx_export
+    from features.catalogue import SIGNAL_NAMES
+    from features.predicates import PredicateLayer, predicate_names
+    from training.sln import ScoringLogicNetwork
+
+    names = predicate_names(cfg.predicates, typ)
+    t = cfg.training
+    torch.manual_seed(0)
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=t.members, jitter=t.theta_jitter)
+    model = ScoringLogicNetwork(layer, members=t.members, hardness=t.hardness,
+                                aggregation=t.aggregation).eval()
+    tmp = Path(tempfile.mkdtemp())
+    onnx_export.export(model, tmp, {"scenario_type": typ, "signal_names": SIGNAL_NAMES,
+                                    "window_steps": 80, "hz": 20.0, "training_run_id": "",
+                                    "predicate_names": names})
+    return tmp
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenarios", type=int, default=3)
+    ap.add_argument("--scenario-type", default="stopping")
+    ap.add_argument("--params", default="params.yaml")
+    args = ap.parse_args()
+    cfg = load_config(args.params)
+    dbs = sorted(cfg.path("logs").glob("*.db"))
+    if not dbs:
+        raise SystemExit(f"{cfg.path('logs')}: no logs; run `dvc repro` (or `flora synth`) first")
+    model_dir = _sln_dir(cfg, args.scenario_type)
+    scorers = {"er": ExpertRules(), "sln": SlnScorer(model_dir)}
+    if (model_dir / "critic.onnx").exists():
+        scorers["nc"] = make_scorer("nc", model_dir)
+    steps, horizon = int(cfg.evaluation.scenario_s * cfg.etl.hz), cfg.etl.window_steps
+    sim = SimConfig(steps=steps, horizon=horizon,
+                    replan_every=int(round(cfg.etl.hz / cfg.evaluation.replan_hz)))
+    rows: dict[str, dict[str, float]] = {k: {} for k in scorers}
+    for db in dbs[: args.scenarios]:
+        log = read_log(db)
+        m = load_map(cfg.path("maps"), log.map_name)
+        f0 = min(200, len(log.frames) - steps - horizon)
+        ids = log.scenes.sort("first_frame")["roadblock_ids"][0].to_list()
+        scene = log_scene(log, m, f0, steps + horizon, ids, 1.0 / cfg.etl.hz)
+        e = log.ego.slice(f0, 1).row(0, named=True)
+        ego = EgoState(e["x"], e["y"], e["heading"], e["v_lon"], e["a_lon"])
+        for name, scorer in scorers.items():
+            for mode in (False, True):
+                r = simulate(scene, ego, scorer, SimConfig(**{**sim.__dict__, "reactive": mode}),
+                             scene.route_mask)
+                for k, v in r.timing_s.items():
+                    rows[name][k] = rows[name].get(k, 0.0) + v
+                rows[name]["sim_s"] = rows[name].get("sim_s", 0.0) + steps / cfg.etl.hz
+    parts = ("proposals", "signals", "scoring", "simulation")
+    print(f"closed loop, {args.scenarios} scenarios × (non-reactive, reactive) × 15 s, "
+          f"15 proposals at {cfg.evaluation.replan_hz:g} Hz, 1 thread")
+    print(f"{'scorer':8} {'× real time':>12} {'vs ER':>7} "
+          + " ".join(f"{p + ' %':>13}" for p in parts))
+    er_speed = None
+    for name, r in rows.items():
+        wall = sum(r[p] for p in parts)
+        speed = r["sim_s"] / wall
+        er_speed = er_speed or speed
+        shares = " ".join(f"{100 * r[p] / wall:13.1f}" for p in parts)
+        print(f"{name:8} {speed:12.1f} {speed / er_speed:7.2f} {shares}")
+    per_call = rows["sln"]["scoring"] / (2 * args.scenarios * steps / sim.replan_every)
+    sln_speed = rows["sln"]["sim_s"] / sum(rows["sln"][p] for p in parts)
+    print(f"SLN scoring per re-plan: {1e3 * per_call:.1f} ms (15 candidates); target ≥ 10× "
+          f"real time: {'met' if sln_speed >= 10 else 'missed'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,303 @@
+"""`flora report`: the evaluation as one HTML page and one Markdown file (DESIGN §7).
+
+Sections: Table II (per type: rule complexity, CLS-NR and CLS-R of every scorer, the logged
+expert), the ablations (proposal count, re-planning rate, proposer), the learned θ (the
+catalogue's initial value and range next to ours: the paper's Table I values are not part of
+this project's inputs), training curves, and bird's-eye plots of one evaluated scenario per
+type at its first re-plan: every candidate, the one the SLN picks, and the rules the others
+violate. The same tables feed both files.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.config import FloraConfig
+
+logger = logging.getLogger(__name__)
+
+SCORER_LABELS = {"sln": "SLN", "crisp": "SLN crisp", "er": "ER", "nc": "NC", "expert": "expert"}
+
+
+def _fmt(v: object, digits: int = 3) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+class _Doc:
+    """Builds the Markdown and the HTML side by side."""
+
+    def __init__(self, title: str) -> None:
+        self.md: list[str] = [f"# {title}", ""]
+        self.html: list[str] = [f"<h1>{html.escape(title)}</h1>"]
+
+    def heading(self, text: str) -> None:
+        self.md += [f"## {text}", ""]
+        self.html.append(f"<h2>{html.escape(text)}</h2>")
+
+    def para(self, text: str) -> None:
+        self.md += [text, ""]
+        self.html.append(f"<p>{html.escape(text)}</p>")
+
+    def table(self, header: list[str], rows: list[list[object]]) -> None:
+        cells = [[_fmt(c) for c in r] for r in rows]
+        self.md.append("| " + " | ".join(header) + " |")
+        self.md.append("|" + "|".join("---" for _ in header) + "|")
+        self.md += ["| " + " | ".join(r) + " |" for r in cells]
+        self.md.append("")
+        head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
+                       for r in cells)
+        self.html.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+
+    def image(self, path: Path, rel_to: Path, caption: str) -> None:
+        try:
+            rel = path.relative_to(rel_to)
+        except ValueError:
+            rel = path
+        self.md += [f"![{caption}]({rel.as_posix()})", ""]
+        data = base64.b64encode(path.read_bytes()).decode()
+        self.html.append(f'<figure><img src="data:image/png;base64,{data}" '
+                         f'alt="{html.escape(caption)}"><figcaption>{html.escape(caption)}'
+                         "</figcaption></figure>")
+
+    def render_html(self) -> str:
+        style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;}"
+                 "table{border-collapse:collapse;margin:1em 0;}td,th{border:1px solid #ccc;"
+                 "padding:3px 8px;text-align:right;}th{background:#eee;}img{max-width:100%;}")
+        return (f"<!doctype html><html><head><meta charset='utf-8'><style>{style}</style>"
+                "<title>FLoRA-pipeline report</title></head><body>" + "\n".join(self.html)
+                + "</body></html>")
+
+
+def _read_json(path: Path) -> dict | list | None:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def run(cfg: FloraConfig) -> list[Path]:
+    """Write <reports>/report.md, report.html and figures/; returns their paths."""
+    from features.tensors import _write_atomic
+
+    reports = cfg.path("reports")
+    figures = reports / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    summary = _read_json(cfg.path("metrics") / "eval.json")
+    if summary is None:
+        raise FileNotFoundError(f"{cfg.path('metrics') / 'eval.json'}: run `flora evaluate` first")
+    records = _read_json(reports / "eval_scenarios.json") or []
+    doc = _Doc("FLoRA-pipeline: learned scoring rules vs expert rules and a neural critic")
+    _table_ii(doc, cfg, summary)
+    _ablations(doc, summary)
+    _speed(doc, summary)
+    _thetas(doc, cfg)
+    _curves(doc, cfg, reports)
+    for path, caption in _bird_eye_plots(cfg, records, figures):
+        doc.image(path, reports, caption)
+    md, page = reports / "report.md", reports / "report.html"
+    _write_atomic(md, lambda p: Path(p).write_text("\n".join(doc.md)))
+    _write_atomic(page, lambda p: Path(p).write_text(doc.render_html()))
+    return [page, md]
+
+
+def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
+    doc.heading("Table II: rule complexity and closed-loop scores per scenario type")
+    h = summary["headline"]
+    scorers = sorted(h["cls_nr"], key=lambda s: list(SCORER_LABELS).index(s))
+    header = ["type", "scenarios", "#cond", "#action", "#rules", "trivial"]
+    header += [f"{SCORER_LABELS[s]} {m}" for m in ("CLS-NR", "CLS-R") for s in scorers]
+    header.append("expert (log)")
+    rows = []
+    for typ, e in summary["per_type"].items():
+        c = e.get("complexity") or {}
+        rows.append([typ, e["scenarios"], c.get("conditions"), c.get("actions"), c.get("rules"),
+                     c.get("trivial")]
+                    + [e[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
+                    + [e["expert"]])
+    rows.append(["all", sum(e["scenarios"] for e in summary["per_type"].values()), None, None,
+                 None, None] + [h[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
+                + [h["expert"]])
+    doc.table(header, rows)
+    best = {m: max(((v, s) for s, v in h[m].items() if v is not None), default=(None, None))
+            for m in ("cls_nr", "cls_r")}
+    sln, er = h["cls_nr"].get("sln"), h["cls_nr"].get("er")
+    verdict = ("SLN beats ER" if sln is not None and er is not None and sln > er else
+               "SLN does not beat ER" if sln is not None and er is not None else
+               "SLN vs ER: not both evaluated")
+    doc.para(
+        f"{verdict} on CLS-NR here ({_fmt(sln)} vs {_fmt(er)}). Best CLS-NR: "
+        f"{SCORER_LABELS.get(best['cls_nr'][1], '–')} {_fmt(best['cls_nr'][0])}; best CLS-R: "
+        f"{SCORER_LABELS.get(best['cls_r'][1], '–')} {_fmt(best['cls_r'][0])}. Scores are "
+        "nuPlan's closed-loop score (multipliers × weighted mean), averaged over the test "
+        f"scenarios of each type ({cfg.evaluation.scenario_s:g} s each). '#rules' is empty "
+        "where the ensemble's CNF was capped or the ensemble is trivial (⊤).")
+
+
+def _ablations(doc: _Doc, summary: dict) -> None:
+    a = summary.get("ablations", {})
+    doc.heading("Ablations (SLN scorer, non-reactive)")
+    doc.para(f"On {a.get('scenarios', 0)} test scenarios (the first of each type).")
+    for axis, label in (("num_proposals", "proposals per re-plan"),
+                        ("replan_hz", "re-planning rate (Hz)"), ("proposer", "proposer")):
+        if axis in a:
+            doc.table([label, "CLS-NR"], [[k, v] for k, v in a[axis].items()])
+
+
+def _speed(doc: _Doc, summary: dict) -> None:
+    s = summary.get("speed", {})
+    doc.heading("Simulation speed")
+    doc.table(["scorer", "× real time per core"],
+              [[SCORER_LABELS.get(k, k), v] for k, v in s.get("x_realtime_per_core", {}).items()])
+    split = s.get("split_s", {})
+    total = sum(split.values()) or 1.0
+    doc.table(["part", "seconds", "share"], [[k, v, v / total] for k, v in split.items()])
+
+
+def _thetas(doc: _Doc, cfg: FloraConfig) -> None:
+    doc.heading("Learned θ (Table I)")
+    doc.para("The paper's Table I values are not part of this project's inputs; the catalogue's "
+             "initial value and range (features/predicates.py, from PREDICATES.md) stand next to "
+             "the learned value: mean over the 10 members, per scenario type.")
+    per_type: dict[str, dict[str, float]] = {}
+    meta: dict[str, tuple] = {}
+    for typ in cfg.scenarios.types:
+        rules = _read_json(cfg.path("models") / typ / "rules.json")
+        if not rules:
+            continue
+        for p in rules["predicates"]:
+            for t in p["thetas"]:
+                key = f"{p['name']}.{t['name']}"
+                meta[key] = (t["unit"], t["init"], t["range"])
+                per_type.setdefault(typ, {})[key] = float(np.mean(t["value"]))
+    types = list(per_type)
+    rows = [[k, meta[k][0], meta[k][1], f"[{_fmt(meta[k][2][0], 2)}, {_fmt(meta[k][2][1], 2)}]"]
+            + [per_type[t].get(k) for t in types] for k in sorted(meta)]
+    doc.table(["θ", "unit", "init", "range", *types], rows)
+
+
+def _curves(doc: _Doc, cfg: FloraConfig, reports: Path) -> None:
+    doc.heading("Training curves")
+    rows = []
+    for typ in cfg.scenarios.types:
+        m = _read_json(cfg.path("metrics") / "train" / f"{typ}.json") or {}
+        c = _read_json(cfg.path("metrics") / "critic" / f"{typ}.json") or {}
+        rows.append([typ, m.get("epochs"), m.get("val_score"), m.get("auroc"),
+                     m.get("trivial_fraction"), c.get("val_auroc")])
+    doc.table(["type", "SLN epochs", "SLN val score", "SLN val AUROC", "trivial members",
+               "NC val AUROC"], rows)
+    for typ in cfg.scenarios.types:
+        png = cfg.path("models") / typ / "curves.png"
+        if png.exists():
+            doc.image(png, reports, f"{typ}: training curves")
+
+
+def _bird_eye_plots(cfg: FloraConfig, records: list[dict], figures: Path
+                    ) -> list[tuple[Path, str]]:
+    """One plot per type: the first evaluated scenario at its first re-plan."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from etl.nuplan_db import read_log
+    from etl.nuplan_map import load_map
+    from evaluation.proposals import EgoState, pdm_proposals
+    from evaluation.scorers import SlnScorer
+    from features.scenes import log_scene
+    from features.signals import Plans, footprint_corners, signals_for
+
+    out = []
+    seen = set()
+    for r in records:
+        typ = r["scenario_type"]
+        if typ in seen or r["scorer"] != "expert":
+            continue
+        seen.add(typ)
+        model_dir = cfg.path("models") / typ
+        if not (model_dir / "scorer.onnx").exists():
+            continue
+        log = read_log(cfg.path("logs") / f"{r['log_name']}.db")
+        m = load_map(cfg.path("maps"), log.map_name)
+        f0 = int(r["start_frame"])
+        scenes = log.scenes.sort("first_frame")
+        k = int(np.clip(np.searchsorted(scenes["first_frame"].to_numpy(), f0, side="right") - 1,
+                        0, None))
+        ids = scenes["roadblock_ids"][k].to_list() if len(scenes) else None
+        scene = log_scene(log, m, f0, cfg.etl.window_steps, ids, 1.0 / cfg.etl.hz)
+        e0 = log.ego.slice(f0, 1).row(0, named=True)
+        ego = EgoState(e0["x"], e0["y"], e0["heading"], e0["v_lon"], e0["a_lon"])
+        plans, _ = pdm_proposals(scene, ego, scene.route_mask, cfg.evaluation.num_proposals,
+                                 cfg.evaluation.proposals.speed_fractions,
+                                 cfg.evaluation.proposals.lateral_offsets_m)
+        sig = signals_for(scene, plans)
+        sln = SlnScorer(model_dir)
+        scores = sln.score(sig)
+        best = int(np.argmax(scores))
+        violations = sln.scorer.explain(sig, members=False)
+        fig, ax = plt.subplots(figsize=(7, 7))
+        win = 45.0
+        _draw_map(ax, m, ego, win)
+        a = scene.agents
+        for j in np.flatnonzero(a.valid[0]):
+            c = footprint_corners_of_box(a.x[0, j], a.y[0, j], a.heading[0, j], a.length[j],
+                                         a.width[j])
+            ax.fill(c[:, 0], c[:, 1], color="tab:orange", alpha=0.6)
+        for n in range(plans.shape[0]):
+            ax.plot(plans.x[n], plans.y[n], color="tab:green" if n == best else "0.5",
+                    lw=2.5 if n == best else 0.8, zorder=3 if n == best else 2)
+        ego_c = footprint_corners(Plans(*(np.array([[v]]) for v in (
+            ego.x, ego.y, ego.heading, ego.speed, ego.accel))))[0, 0]
+        ax.fill(ego_c[:, 0], ego_c[:, 1], color="tab:blue", zorder=4)
+        lines = [f"{n}: {scores[n]:.2f} " + ", ".join(v.rule for v in violations[n][:2])
+                 for n in range(len(scores))]
+        ax.text(0.01, 0.99, "\n".join(lines), transform=ax.transAxes, va="top", fontsize=6,
+                family="monospace", bbox={"facecolor": "white", "alpha": 0.8})
+        ax.set_xlim(ego.x - win, ego.x + win)
+        ax.set_ylim(ego.y - win, ego.y + win)
+        ax.set_aspect("equal")
+        ax.set_title(f"{typ}: {r['scenario_id']} (green: SLN's choice)", fontsize=8)
+        path = figures / f"bev_{typ}.png"
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        out.append((path, f"{typ}: candidates at the first re-plan, the SLN's choice in green; "
+                          "per candidate its score and the violated rules (worst first)"))
+    return out
+
+
+def footprint_corners_of_box(x: float, y: float, h: float, length: float, width: float
+                             ) -> np.ndarray:
+    """Corners [4, 2] of a box centred at (x, y)."""
+    c, s = np.cos(h), np.sin(h)
+    dx = np.array([1, 1, -1, -1]) * length / 2
+    dy = np.array([1, -1, -1, 1]) * width / 2
+    return np.column_stack([x + c * dx - s * dy, y + s * dx + c * dy])
+
+
+def _draw_map(ax, m, ego, win: float) -> None:
+    """Drivable area (grey) and lane baselines within the view."""
+    import shapely
+
+    view = shapely.box(ego.x - win, ego.y - win, ego.x + win, ego.y + win)
+    clip = shapely.intersection(m.drivable_area.polygon, view)
+    for poly in getattr(clip, "geoms", [clip]):
+        if poly.is_empty or poly.geom_type != "Polygon":
+            continue
+        xs, ys = poly.exterior.xy
+        ax.fill(xs, ys, color="0.92", zorder=0)
+        for ring in poly.interiors:
+            xs, ys = ring.xy
+            ax.fill(xs, ys, color="white", zorder=0)
+    lines = m.node_baseline
+    for g in lines[shapely.intersects(lines, view)]:
+        xs, ys = g.xy
+        ax.plot(xs, ys, color="0.75", lw=0.5, zorder=1)

@@ -1,0 +1,49 @@
+"""`flora evaluate` and `flora report` end to end on the session's tiny synthetic logs, with the
+expert-rules scorer (no trained model needed) and 3 s scenarios."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from evaluation import report, stage
+from pipeline.config import load_config
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_evaluate_then_report(synth_dir: Path, etl_small: Path, tmp_path: Path) -> None:
+    cfg = load_config(ROOT / "params.yaml", {
+        "paths.logs": str(synth_dir / "logs"),
+        "paths.maps": str(synth_dir / "maps"),
+        "paths.predicates": str(etl_small / "pred"),
+        "paths.models": str(tmp_path / "models"),
+        "paths.metrics": str(tmp_path / "metrics"),
+        "paths.reports": str(tmp_path / "reports"),
+        "evaluation.split": "train",  # the tiny set's test split may hold no log
+        "evaluation.scorers": ["er"],
+        "evaluation.scenario_s": 3.0,
+        "evaluation.scenarios_per_type": 1,
+        "evaluation.ablation_scenarios_per_type": 0,
+        "evaluation.workers": 1,
+    })
+    summary = stage.run(cfg, progress=False)
+    saved = json.loads((tmp_path / "metrics" / "eval.json").read_text())
+    assert saved["headline"] == summary["headline"]
+    records = json.loads((tmp_path / "reports" / "eval_scenarios.json").read_text())
+    scenarios = {r["scenario_id"] for r in records}
+    assert len(scenarios) == sum(e["scenarios"] for e in summary["per_type"].values()) >= 3
+    # per scenario: the logged expert, and ER in both modes
+    assert len(records) == 3 * len(scenarios)
+    for r in records:
+        assert 0.0 <= r["score"] <= 1.0
+    experts = [r["score"] for r in records if r["scorer"] == "expert"]
+    assert min(experts) > 0.5  # the expert driver scores well on its own log
+    for mode in ("cls_nr", "cls_r"):
+        assert 0.0 <= summary["headline"][mode]["er"] <= 1.0
+    assert summary["speed"]["x_realtime_per_core"]["er"] > 0
+    paths = report.run(cfg)
+    md = (tmp_path / "reports" / "report.md").read_text()
+    assert "Table II" in md and "| all |" in md
+    assert all(p.exists() for p in paths)
+    assert "<table>" in (tmp_path / "reports" / "report.html").read_text()
