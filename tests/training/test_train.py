@@ -86,7 +86,9 @@ def test_tightening_moves_theta_to_lower_the_score() -> None:
 
 
 def test_short_training_raises_val_score_gives_auroc_above_half_and_is_deterministic() -> None:
-    cfg = _cfg()
+    # the regularisation deliberately trades score for non-trivial rules (the paper's Table IV):
+    # the optimiser's own progress is checked without it, the default run's AUROC below
+    cfg = _cfg(**{"training.alpha": 0.0, "training.beta": 0.0})
     demos = _demos(96, 1)
     data = Data(demos[:64], demos[64:], _negatives(demos[64:]), NAMES)
     a = train(cfg, data, torch.device("cpu"))
@@ -100,7 +102,10 @@ def test_short_training_raises_val_score_gives_auroc_above_half_and_is_determini
         a["model"].state_dict().items(), b["model"].state_dict().items(), strict=True
     ):
         assert ka == kb and torch.equal(va, vb), ka  # same seed → identical weights
-    c = train(_cfg(**{"training.seed": 7}), data, torch.device("cpu"))
+    regularised = train(_cfg(), data, torch.device("cpu"))
+    assert regularised["history"][regularised["best_epoch"]]["auroc"] > 0.5
+    c = train(_cfg(**{"training.alpha": 0.0, "training.beta": 0.0, "training.seed": 7}), data,
+              torch.device("cpu"))
     assert any(
         not torch.equal(va, vc)
         for va, vc in zip(
