@@ -150,7 +150,16 @@ def _ablations(doc: _Doc, summary: dict) -> None:
     for axis, label in (("num_proposals", "proposals per re-plan"),
                         ("replan_hz", "re-planning rate (Hz)"), ("proposer", "proposer")):
         if axis in a:
-            doc.table([label, "CLS-NR"], [[k, v] for k, v in a[axis].items()])
+            doc.table([label, "CLS-NR"], [[k, v] for k, v in sorted(a[axis].items(),
+                                                                     key=lambda kv: _order(kv[0]))])
+
+
+def _order(key: str) -> tuple[int, float | str]:
+    """Numbers in numeric order, then names."""
+    try:
+        return 0, float(key)
+    except ValueError:
+        return 1, key
 
 
 def _speed(doc: _Doc, summary: dict) -> None:
