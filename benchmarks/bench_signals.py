@@ -1,7 +1,7 @@
 """Benchmark: `signals_for` on 15 candidate plans vs a straightforward shapely loop, and the
 ETL's throughput in windows/s per core. One command, one table, ratios from the same run:
 
-    .venv/bin/python benchmarks/bench_signals.py [--logs DIR --maps DIR] [--repeats 50]
+    .venv/bin/python benchmarks/bench_signals.py [--logs DIR --maps DIR] [--repeats 50] [--quick]
 
 The candidates are PDM-like: 5 speed fractions × 3 lateral offsets around the logged ego path
 of real windows from the synthetic logs. The shapely baseline loops over candidates and steps
@@ -24,7 +24,7 @@ from etl.nuplan_map import load_map
 from features.scenes import ego_plan, log_scene
 from features.signals import Plans, footprint_corners, signals_for
 from features.tensors import run as etl_run
-from pipeline.config import load_config
+from pipeline.config import FloraConfig, load_config
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -99,6 +99,9 @@ def main() -> None:
     ap.add_argument("--maps", type=Path, default=REPO / "data/synth/maps")
     ap.add_argument("--repeats", type=int, default=50)
     ap.add_argument("--windows", type=int, default=6, help="scenes to score")
+    ap.add_argument(
+        "--quick", action="store_true", help="the signals_for row only (no shapely loop, no ETL)"
+    )
     args = ap.parse_args()
     cfg = load_config(REPO / "params.yaml")
     dbs = sorted(args.logs.glob("*.db"))
@@ -116,9 +119,10 @@ def main() -> None:
         plans = candidates(ego_plan(log, first, steps), dt)
         signals_for(scene, plans)  # warm the map index (built once per map)
         fast_all.append(time_it(lambda s=scene, p=plans: signals_for(s, p), args.repeats))
-        slow_all.append(time_it(lambda s=scene, p=plans, mm=m: shapely_loop(s, p, mm), 1))
+        if not args.quick:
+            slow_all.append(time_it(lambda s=scene, p=plans, mm=m: shapely_loop(s, p, mm), 1))
         sizes.append(scene.agents.num_agents)
-    fast, slow = np.concatenate(fast_all), np.concatenate(slow_all)
+    fast = np.concatenate(fast_all)
     rows.append(
         (
             "signals_for, 15 plans × 80 steps (all 62 channels)",
@@ -127,6 +131,27 @@ def main() -> None:
             "1.0×",
         )
     )
+    if not args.quick:
+        rows += slower_rows(cfg, args, dbs, fast, np.concatenate(slow_all))
+    print(
+        f"\nscenes: {args.windows} windows with {min(sizes)}–{max(sizes)} agents; "
+        f"{args.repeats} repeats each\n"
+    )
+    print(f"| {'case':72s} | {'p50 ms':>9s} | {'p99 ms':>9s} | {'ratio / rate':>28s} |")
+    print(f"|{'-' * 74}|{'-' * 11}|{'-' * 11}|{'-' * 30}|")
+    for name, p50, p99, ratio in rows:
+        p99s = "" if np.isnan(p99) else f"{p99:9.2f}"
+        print(f"| {name:72s} | {p50:9.2f} | {p99s:>9s} | {ratio:>28s} |")
+    print("\ntargets: signals_for p50 ≤ 5 ms and ≥ 10× the shapely loop; ETL ≥ 500 windows/s/core")
+
+
+def slower_rows(
+    cfg: FloraConfig, args: argparse.Namespace, dbs: list[Path], fast: np.ndarray, slow: np.ndarray
+) -> list[tuple[str, float, float, str]]:
+    """The shapely loop's row and the ETL's (one worker, and one scene per window)."""
+    dt = 1.0 / cfg.etl.hz
+    steps = cfg.etl.window_steps
+    rows = []
     rows.append(
         (
             "shapely loop, same plans (geometric core only)",
@@ -180,16 +205,7 @@ def main() -> None:
             f"{1 / per_window:.0f} windows/s ({etl_rate * per_window:.1f}× less)",
         )
     )
-    print(
-        f"\nscenes: {args.windows} windows with {min(sizes)}–{max(sizes)} agents; "
-        f"{args.repeats} repeats each\n"
-    )
-    print(f"| {'case':72s} | {'p50 ms':>9s} | {'p99 ms':>9s} | {'ratio / rate':>28s} |")
-    print(f"|{'-' * 74}|{'-' * 11}|{'-' * 11}|{'-' * 30}|")
-    for name, p50, p99, ratio in rows:
-        p99s = "" if np.isnan(p99) else f"{p99:9.2f}"
-        print(f"| {name:72s} | {p50:9.2f} | {p99s:>9s} | {ratio:>28s} |")
-    print("\ntargets: signals_for p50 ≤ 5 ms and ≥ 10× the shapely loop; ETL ≥ 500 windows/s/core")
+    return rows
 
 
 if __name__ == "__main__":

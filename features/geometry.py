@@ -73,7 +73,8 @@ STOP_KINDS = {"none": 0, "traffic_light": 1, "stop_sign": 2, "other": 3}
 AHEAD = ("stop_line", "intersection", "crosswalk", "route_end")  # what dist_ahead measures
 
 _LUT_STEP_M = 0.5  # arc-length lookup table of the baselines
-_REFINE = 5  # candidate lists are refined on a 5 × 5 lattice of samples per cell
+_REFINE = 5  # candidate lists are refined on a 5 × 5 lattice of samples per cell …
+_REGION_REFINE = 9  # … 9 × 9 for region grids (4 corners a pose): ~25% shorter, ~1.6× build time
 _PAGE_BITS = 4  # the grids' cell tables come in pages of 16 × 16 cells
 _PAGE = 1 << _PAGE_BITS
 _TIER_BITS = 3  # cell code = row << 3 | tier
@@ -275,9 +276,11 @@ class MapIndex:
     def _heading_local(self, node: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Baseline direction at s ∈ [0, length], from the baseline points HEADING_STEP_M
         before and after (clamped to it), as NuPlanMap.project_to_baseline."""
-        ax, ay = self._point_local(node, np.maximum(s - HEADING_STEP_M, 0.0))
-        bx, by = self._point_local(node, np.minimum(s + HEADING_STEP_M, self.length_m[node]))
-        return np.arctan2(by - ay, bx - ax)
+        before = np.maximum(s - HEADING_STEP_M, 0.0)
+        after = np.minimum(s + HEADING_STEP_M, self.length_m[node])
+        x, y = self._point_local(np.concatenate((node, node)), np.concatenate((before, after)))
+        k = len(s)
+        return np.arctan2(y[k:] - y[:k], x[k:] - x[:k])
 
     def _frame_local(self, node: np.ndarray, s: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -425,8 +428,9 @@ class MapIndex:
         a corridor that holds the point (-1: none) and its parameter t; and, for `_break_tie`,
         the corridor entries (row, segment, d², t) [M] of the rows that several corridors
         hold."""
+        ids = ids.astype(np.intp)  # the gathers below would each convert the int32 table
         ax, ay, dx, dy, inv, half2 = (np.take(c, ids) for c in self._seg_cols)
-        d2, t = _point_segment(p, ax, ay, dx, dy, inv)
+        d2, t = _point_segment(p[:, :1], p[:, 1:], ax, ay, dx, dy, inv)  # [n, K]
         inside = d2 <= half2  # in that segment's node's corridor
         rows = np.arange(len(p))
         k = np.argmin(np.where(inside, d2, np.inf), axis=1)
@@ -505,6 +509,10 @@ class MapIndex:
         return node, np.where(node >= 0, best_s, 0.0)
 
     # ---------------------------------------------------------------------------- regions
+
+    def has_region_grid(self, region: str) -> bool:
+        """Whether the signed-distance grid of a region is built (queries on it are cheap)."""
+        return region in self._regions
 
     def region_grid(self, region: str) -> _RegionGrid:
         """The signed-distance grid of "drivable" or of a polygon layer (built on first use:
@@ -842,13 +850,14 @@ class _SegmentGrid:
     def __init__(self, a: np.ndarray, b: np.ndarray, group: np.ndarray,
                  radius: float | np.ndarray, cell: float, extent: np.ndarray,
                  upper_bound: Callable[[np.ndarray], np.ndarray] | None = None,
-                 side_of: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+                 side_of: Callable[[np.ndarray], np.ndarray] | None = None,
+                 refine: int = _REFINE) -> None:
         self.cell = float(cell)
         self.nx, self.ny = (int(v) for v in np.ceil(extent / cell))
         self.px, self.py = -(-self.nx // _PAGE), -(-self.ny // _PAGE)
         self.pad = len(a)
         cell_id, seg, dmin = _candidates(a, b, group, radius, cell, self.nx, self.ny,
-                                         upper_bound)
+                                         upper_bound, refine)
         first = _run_starts(cell_id)
         cells, count = cell_id[first], np.diff(np.r_[first, len(cell_id)])
         sizes = [k for k in _TIER_SIZES if k < count.max(initial=0)]
@@ -922,18 +931,17 @@ class _SegmentGrid:
 
     def tiers(self, code: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
         """Per tier with points: (tier, point indices [n], table rows [n])."""
-        listed = code >= 0
-        tier = code & ((1 << _TIER_BITS) - 1)
-        for t in range(len(self.tables)):
-            sel = np.flatnonzero(listed & (tier == t))
-            if len(sel):
-                yield t, sel, code[sel] >> _TIER_BITS
+        unlisted = len(self.tables)  # a tier past the last one
+        tier = np.where(code >= 0, code & ((1 << _TIER_BITS) - 1), unlisted)
+        for t in np.flatnonzero(np.bincount(tier, minlength=unlisted + 1)[:unlisted]):
+            sel = np.flatnonzero(tier == t)
+            yield int(t), sel, code[sel] >> _TIER_BITS
 
 
 def _candidates(a: np.ndarray, b: np.ndarray, group: np.ndarray, radius: float | np.ndarray,
                 cell: float, nx: int, ny: int,
-                upper_bound: Callable[[np.ndarray], np.ndarray] | None, chunk: int = 1 << 20
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                upper_bound: Callable[[np.ndarray], np.ndarray] | None, refine: int = _REFINE,
+                chunk: int = 1 << 20) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(cell id, segment, distance from the cell to the segment) of every listed entry,
     sorted by cell, group, segment.
 
@@ -944,7 +952,7 @@ def _candidates(a: np.ndarray, b: np.ndarray, group: np.ndarray, radius: float |
     1. d_k(c) - h ≤ radius, and d_k(c) - h ≤ upper_bound(c) + h, where upper_bound bounds
        the distance to the nearest segment.
     2. d_k(c) - h ≤ min_j d_j(c) + h, over the segments j of the group.
-    3. At some sample q of a `_REFINE` × `_REFINE` lattice over the cell, with spacing g and
+    3. At some sample q of a `refine` × `refine` lattice over the cell, with spacing g and
        r = g / √2: d_k(q) ≤ min_j d_j(q) + 2r, and d_k(q) ≤ radius + r. This holds because
        distances are 1-Lipschitz and every p lies within r of a sample.
     """
@@ -988,7 +996,7 @@ def _candidates(a: np.ndarray, b: np.ndarray, group: np.ndarray, radius: float |
     cell_id, seg = cell_id[keep], seg[keep]
     # 3. on the lattice, for (cell, group) runs of several segments, in chunks of whole runs;
     #    float32 offsets from the segments' starts, with slack for their rounding
-    offsets = np.linspace(0.0, cell, _REFINE)
+    offsets = np.linspace(0.0, cell, refine)
     qx, qy = (o.ravel().astype(np.float32) for o in np.meshgrid(offsets, offsets))
     start = _run_starts(cell_id, group[seg])
     size = np.diff(np.r_[start, len(seg)])
@@ -1004,7 +1012,7 @@ def _candidates(a: np.ndarray, b: np.ndarray, group: np.ndarray, radius: float |
         c, k = cell_id[rows], seg[rows]
         base_x, base_y = (c % nx) * cell - a[k, 0], (c // nx) * cell - a[k, 1]
         rounding = 1e-6 * (np.abs(base_x).max() + np.abs(base_y).max() + cell) + 1e-6
-        slack = 2 * (cell / (_REFINE - 1)) * np.sqrt(0.5) + rounding
+        slack = 2 * (cell / (refine - 1)) * np.sqrt(0.5) + rounding
         dx, dy = d[k, 0].astype(np.float32)[:, None], d[k, 1].astype(np.float32)[:, None]
         wx = base_x.astype(np.float32)[:, None] + qx
         wy = base_y.astype(np.float32)[:, None] + qy
@@ -1051,7 +1059,7 @@ class _RegionGrid:
             return shapely.contains_xy(region.polygon, p[:, 0] + origin[0], p[:, 1] + origin[1])
 
         self.grid = _SegmentGrid(a, b, np.zeros(len(a), dtype=np.int64), cap, cell, extent,
-                                 upper_bound=upper, side_of=side_of)
+                                 upper_bound=upper, side_of=side_of, refine=_REGION_REFINE)
         d = b - a
         self.cols = [np.r_[a[:, 0], _FAR], np.r_[a[:, 1], _FAR], np.r_[d[:, 0], 0.0],
                      np.r_[d[:, 1], 0.0], np.r_[_inverse_square_length(d), 0.0]]
@@ -1062,17 +1070,19 @@ class _RegionGrid:
         code = grid.lookup(p)
         out = np.where(code == _INSIDE, cap, -cap)
         for t, sel, row in grid.tiers(code):
-            ids = grid.tables[t][row]
+            # candidates slot-major, [K, n]: the min over a point's candidates then runs along
+            # the leading axis (vectorised over points, where a short last axis loops per row);
+            # only points in crossed cells need to know which segment is the nearest. As intp,
+            # the five gathers below skip a conversion of the int32 table each.
+            ids = grid.tables[t][row].T.astype(np.intp, order="C")
             q = p[sel]
-            d2, tt = _point_segment(q, *(np.take(c, ids) for c in self.cols))
-            rows = np.arange(len(sel))
-            j = np.argmin(d2, axis=1)
+            d2, tt = _point_segment(q[:, 0], q[:, 1], *(np.take(c, ids) for c in self.cols))
             side = grid.sides[t][row].astype(np.float64)
             crossed = np.flatnonzero(side == 0)
             if len(crossed):
-                side[crossed] = self._side(q[crossed], ids[crossed, j[crossed]],
-                                           tt[crossed, j[crossed]])
-            out[sel] = np.clip(side * np.sqrt(d2[rows, j]), -cap, cap)
+                j = np.argmin(d2[:, crossed], axis=0)
+                side[crossed] = self._side(q[crossed], ids[j, crossed], tt[j, crossed])
+            out[sel] = np.clip(side * np.sqrt(d2.min(axis=0)), -cap, cap)
         return out
 
     def _side(self, q: np.ndarray, k: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -1090,12 +1100,14 @@ class _RegionGrid:
 # ------------------------------------------------------------------------------ geometry kit
 
 
-def _point_segment(p: np.ndarray, ax: np.ndarray, ay: np.ndarray, dx: np.ndarray,
-                   dy: np.ndarray, inv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Squared distances [n, K] from points p [n, 2] to segments a + t·d, and t ∈ [0, 1]
-    (inv = 1 / |d|², 0 for points)."""
-    wx = p[:, 0, None] - ax
-    wy = p[:, 1, None] - ay
+def _point_segment(px: np.ndarray, py: np.ndarray, ax: np.ndarray, ay: np.ndarray,
+                   dx: np.ndarray, dy: np.ndarray, inv: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distances from points (px, py) to segments a + t·d, and t ∈ [0, 1] (inv =
+    1 / |d|², 0 for points); the points broadcast against the segments' arrays (e.g. [n, 1]
+    against [n, K])."""
+    wx = px - ax
+    wy = py - ay
     t = wx * dx
     t += wy * dy
     t *= inv

@@ -94,6 +94,79 @@ class AgentTracks:
         )
 
 
+#: Agent groups of the signals, as ranges of category codes (first, last): contiguous once the
+#: agents are sorted by code
+AGENT_GROUPS: dict[str, tuple[int, int]] = {
+    "vehicle": (VEHICLE, VEHICLE),
+    "bicycle": (BICYCLE, BICYCLE),
+    "pedestrian": (PEDESTRIAN, PEDESTRIAN),
+    "vru": (BICYCLE, PEDESTRIAN),
+    "static": (CONE, GENERIC),
+    "cone": (CONE, CONE),
+    "construction": (BARRIER, CZONE),
+}
+
+
+@dataclass(frozen=True)
+class _GroupedAgents:
+    """The plan-independent agent arrays of a scene, agent-major and sorted by category.
+
+    Agent-major ([A, 1, T], broadcasting against a plan's [N, T]) because every agent channel
+    is a reduction over agents: along the leading axis numpy reduces whole [N, T] planes at a
+    time, where along a short last axis it loops over N·T rows. Sorting by category code (a
+    stable sort: same-category agents keep their order, so argmin ties resolve as before) makes
+    each of `AGENT_GROUPS` a contiguous slice, i.e. a view.
+    """
+
+    x: np.ndarray  # float64 [A, 1, T] (UTM: differenced in float64 before going to float32)
+    y: np.ndarray
+    cos: np.ndarray  # float32 [A, 1, T], of the heading
+    sin: np.ndarray
+    vx: np.ndarray  # float32 [A, 1, T]
+    vy: np.ndarray
+    speed: np.ndarray
+    accel: np.ndarray  # float32 [A, 1, T], d speed / dt
+    valid: np.ndarray  # bool [A, 1, T]
+    on_crosswalk: np.ndarray  # bool [A, 1, T]
+    half_length: np.ndarray  # float32 [A, 1, 1]
+    half_width: np.ndarray
+    groups: dict[str, slice]  # AGENT_GROUPS → rows
+
+    @classmethod
+    def of(cls, a: AgentTracks, speed: np.ndarray, accel: np.ndarray) -> _GroupedAgents:
+        order = np.argsort(a.category, kind="stable")
+        code = a.category[order]
+
+        def major(v: np.ndarray, dtype: type) -> np.ndarray:  # [T, A] → [A, 1, T]
+            return np.ascontiguousarray(v[:, order].T[:, None, :], dtype)
+
+        def per_agent(v: np.ndarray) -> np.ndarray:  # [A] → float32 [A, 1, 1]
+            return (v[order] / 2).astype(np.float32)[:, None, None]
+
+        f32 = np.float32
+        groups = {
+            name: slice(
+                int(np.searchsorted(code, first, "left")), int(np.searchsorted(code, last, "right"))
+            )
+            for name, (first, last) in AGENT_GROUPS.items()
+        }
+        return cls(
+            major(a.x, np.float64),
+            major(a.y, np.float64),
+            major(np.cos(a.heading), f32),
+            major(np.sin(a.heading), f32),
+            major(a.vx, f32),
+            major(a.vy, f32),
+            major(speed, f32),
+            major(accel, f32),
+            major(a.valid, bool),
+            major(a.on_crosswalk, bool),
+            per_agent(a.length),
+            per_agent(a.width),
+            groups,
+        )
+
+
 @dataclass
 class Scene:
     """Everything a plan is scored against: the map, the agents' states and the traffic lights
@@ -120,26 +193,7 @@ class Scene:
         self._agent_accel = (
             np.gradient(speed, self.dt_s, axis=0) if a.num_steps > 1 else np.zeros_like(speed)
         ).astype(np.float32)
-        # plan-independent agent quantities, shared by every call on this scene
-        f32 = np.float32
-        self.agent_speed = speed.astype(f32)
-        self.agent_vx, self.agent_vy = a.vx.astype(f32), a.vy.astype(f32)
-        self.agent_cos, self.agent_sin = (
-            np.cos(a.heading).astype(f32),
-            np.sin(a.heading).astype(f32),
-        )
-        self.agent_half_length = (a.length / 2).astype(f32)
-        self.agent_half_width = (a.width / 2).astype(f32)
-        cat = a.category
-        self.agent_columns = {
-            "vehicle": np.flatnonzero(cat == VEHICLE),
-            "pedestrian": np.flatnonzero(cat == PEDESTRIAN),
-            "bicycle": np.flatnonzero(cat == BICYCLE),
-            "vru": np.flatnonzero((cat == PEDESTRIAN) | (cat == BICYCLE)),
-            "static": np.flatnonzero(cat >= CONE),
-            "cone": np.flatnonzero(cat == CONE),
-            "construction": np.flatnonzero((cat == BARRIER) | (cat == CZONE)),
-        }
+        self._grouped_agents = _GroupedAgents.of(a, speed, self._agent_accel)
         self._light_table = self._build_light_table()
 
     def window(self, first: int, steps: int) -> Scene:
@@ -256,10 +310,12 @@ def _put(out: np.ndarray, name: str, value: np.ndarray) -> None:
 
 
 def _kinematics(p: Plans, dt: float, out: np.ndarray) -> dict:
-    heading = np.unwrap(p.heading, axis=-1)
-    yaw_rate = np.gradient(heading, dt, axis=-1)
-    yaw_accel = np.gradient(yaw_rate, dt, axis=-1)
-    jerk = np.gradient(p.accel, dt, axis=-1)
+    # np.unwrap changes nothing unless a step turns by π or more (or is NaN): skip it then
+    turns = np.abs(np.diff(p.heading, axis=-1))
+    heading = p.heading if (turns < np.pi).all() else np.unwrap(p.heading, axis=-1)
+    yaw_rate = _d_dt(heading, dt)
+    yaw_accel = _d_dt(yaw_rate, dt)
+    jerk = _d_dt(p.accel, dt)
     ds = np.hypot(np.diff(p.x, axis=-1), np.diff(p.y, axis=-1))
     progress = np.concatenate([np.zeros((p.x.shape[0], 1)), np.cumsum(ds, axis=-1)], axis=-1)
     moving = np.abs(p.speed) > 0.5
@@ -278,12 +334,29 @@ def _kinematics(p: Plans, dt: float, out: np.ndarray) -> dict:
     return {"cos": c, "sin": s, "cx": cx, "cy": cy, "curvature": curvature}
 
 
+def _d_dt(f: np.ndarray, dt: float) -> np.ndarray:
+    """Time derivative along the last axis, as ``np.gradient(f, dt, axis=-1)`` computes it
+    (central differences inside, one-sided at the ends) without its per-call overhead."""
+    if f.shape[-1] < 2 or not np.issubdtype(f.dtype, np.inexact):
+        return np.gradient(f, dt, axis=-1)  # its errors and integer handling
+    out = np.empty_like(f)
+    out[..., 1:-1] = (f[..., 2:] - f[..., :-2]) / (2.0 * dt)
+    out[..., 0] = (f[..., 1] - f[..., 0]) / dt
+    out[..., -1] = (f[..., -1] - f[..., -2]) / dt
+    return out
+
+
 def footprint_corners(p: Plans) -> np.ndarray:
     """Ego footprint corners [N, T, 4, 2] (front-left, front-right, rear-right, rear-left)."""
-    c, s = np.cos(p.heading)[..., None], np.sin(p.heading)[..., None]
+    return _footprint_corners(p.x, p.y, np.cos(p.heading), np.sin(p.heading))
+
+
+def _footprint_corners(x: np.ndarray, y: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """`footprint_corners` from the rear-axle positions and the heading's cosine and sine."""
+    c, s = c[..., None], s[..., None]
     lon = np.array([EGO_FRONT_M, EGO_FRONT_M, -EGO_REAR_M, -EGO_REAR_M])
     lat = np.array([EGO_WIDTH_M, -EGO_WIDTH_M, -EGO_WIDTH_M, EGO_WIDTH_M]) / 2
-    return np.stack([p.x[..., None] + c * lon - s * lat, p.y[..., None] + s * lon + c * lat], -1)
+    return np.stack([x[..., None] + c * lon - s * lat, y[..., None] + s * lon + c * lat], -1)
 
 
 # ------------------------------------------------------------------------------ ego vs map
@@ -301,7 +374,7 @@ def _map_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
     lateral = np.where(on_lane, fix.lateral.reshape(n, t), 0.0)
     ctx.update(node=node, lane_s=s_on, lateral=lateral)
 
-    corners = footprint_corners(p).reshape(-1, 2)
+    corners = _footprint_corners(p.x, p.y, ctx["cos"], ctx["sin"]).reshape(-1, 2)
     margin = idx.signed_distance("drivable", corners, cap=MARGIN_CAP_M).reshape(n, t, 4).min(-1)
     _put(out, "drivable_margin", margin)
     _put(out, "lane_offset", lateral)
@@ -326,13 +399,19 @@ def _map_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
         ("in_crosswalk", "crosswalks"),
         ("in_carpark", "carpark_areas"),
     ):
-        d = np.full(len(centre), -REGION_CAP_M)
-        # the grid query only for points that can be within the cap of a feature's box
-        reach = np.flatnonzero(
-            _near_boxes(idx, region, centre, REGION_CAP_M + FOOTPRINT_HALF_DIAGONAL_M)
-        )
-        if len(reach):
-            d[reach] = idx.signed_distance(region, centre[reach], cap=REGION_CAP_M)
+        # The grid is built on first use (seconds), so until it exists it is only queried,
+        # and built, for points that can be within the cap of a feature's bounding box. Once
+        # it exists all points are: the others come out as -cap there too, and the grid's
+        # cell lookup costs less than the box test.
+        if idx.has_region_grid(region):
+            d = idx.signed_distance(region, centre, cap=REGION_CAP_M)
+        else:
+            d = np.full(len(centre), -REGION_CAP_M)
+            reach = np.flatnonzero(
+                _near_boxes(idx, region, centre, REGION_CAP_M + FOOTPRINT_HALF_DIAGONAL_M)
+            )
+            if len(reach):
+                d[reach] = idx.signed_distance(region, centre[reach], cap=REGION_CAP_M)
         near = np.flatnonzero(np.abs(d) < FOOTPRINT_HALF_DIAGONAL_M + 0.5)
         if len(near):
             dc = idx.signed_distance(region, corner_pts[near].reshape(-1, 2), cap=REGION_CAP_M)
@@ -405,7 +484,7 @@ def _next_nonneg(a: np.ndarray) -> np.ndarray:
     pos = np.where(a >= 0, np.arange(t), t)
     nxt = np.minimum.accumulate(pos[:, ::-1], axis=1)[:, ::-1]
     padded = np.concatenate([a, np.full((n, 1), -1)], axis=1)
-    return np.take_along_axis(padded, nxt, axis=1)
+    return padded[np.arange(n)[:, None], nxt]
 
 
 def lateral_from_start(
@@ -427,94 +506,93 @@ def lateral_from_start(
 
 
 def _masked_min(values: np.ndarray, mask: np.ndarray, cap: float) -> np.ndarray:
-    """min over the last axis where ``mask`` (``cap`` when nothing / above cap)."""
-    if values.shape[-1] == 0:
-        return np.full(values.shape[:-1], cap, np.float32)
-    return np.minimum(np.min(values, axis=-1, where=mask, initial=np.inf), cap)
+    """min over agents (the leading axis) where ``mask`` (``cap`` when nothing / above cap)."""
+    return np.minimum(np.where(mask, values, np.inf).min(0, initial=np.inf), cap)
+
+
+def _at_first_min(key: np.ndarray, *values: np.ndarray) -> list[np.ndarray]:
+    """``values`` [A, …] (broadcast to ``key``'s [A, N, T]) at the first agent minimising key,
+    each [N, T]."""
+    first = np.argmin(key, axis=0)  # [N, T]
+    n, t = np.indices(first.shape, sparse=True)
+    return [np.broadcast_to(v, key.shape)[first, n, t] for v in values]
 
 
 def _agent_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
-    a = scene.agents
-    if a.num_agents == 0:
+    g = scene._grouped_agents  # agent-major [A, 1, T], grouped by category
+    if len(g.x) == 0:
         _no_agents(p, out)
         return
-    cols = scene.agent_columns
-    # relative geometry in float32 (positions are differenced in float64 first: UTM coordinates)
+    rows = g.groups
+    # relative geometry in float32 (positions are differenced in float64 first: UTM coordinates);
+    # every array from here on is [A, N, T] unless noted, plan quantities are [N, T]
     f32 = np.float32
-    c, s = ctx["cos"][..., None].astype(f32), ctx["sin"][..., None].astype(f32)  # [N, T, 1]
-    dx = (a.x[None] - ctx["cx"][..., None]).astype(f32)  # [N, T, A]
-    dy = (a.y[None] - ctx["cy"][..., None]).astype(f32)
+    c, s = ctx["cos"].astype(f32), ctx["sin"].astype(f32)  # [N, T]
+    dx = (g.x - ctx["cx"]).astype(f32)
+    dy = (g.y - ctx["cy"]).astype(f32)
     lon = dx * c + dy * s  # agent centre in the ego frame (from the footprint centre)
     lat = dy * c - dx * s
-    ca, sa = scene.agent_cos[None], scene.agent_sin[None]  # [1, T, A]
-    cos_dh = ca * c + sa * s  # relative heading without trigonometry on [N, T, A]
-    sin_dh = sa * c - ca * s
+    cos_dh = g.cos * c + g.sin * s  # relative heading without trigonometry on [A, N, T]
+    sin_dh = g.sin * c - g.cos * s
     cdh, sdh = np.abs(cos_dh), np.abs(sin_dh)
-    hl, hw = scene.agent_half_length, scene.agent_half_width  # [A]
+    hl, hw = g.half_length, g.half_width  # [A, 1, 1]
     ext_lon = hl * cdh + hw * sdh  # agent half-extent along the ego axes
     ext_lat = hl * sdh + hw * cdh
     # separating-axis distance of the two boxes (ego axes, then agent axes)
-    sep = np.maximum(
-        np.abs(lon) - EGO_HALF_LENGTH_M - ext_lon, np.abs(lat) - EGO_WIDTH_M / 2 - ext_lat
-    )
+    abs_lon = np.abs(lon)
+    sep = np.maximum(abs_lon - EGO_HALF_LENGTH_M - ext_lon, np.abs(lat) - EGO_WIDTH_M / 2 - ext_lat)
     e_ext_lon = EGO_HALF_LENGTH_M * cdh + EGO_WIDTH_M / 2 * sdh
     e_ext_lat = EGO_HALF_LENGTH_M * sdh + EGO_WIDTH_M / 2 * cdh
     np.maximum(sep, np.abs(lon * cos_dh + lat * sin_dh) - hl - e_ext_lon, out=sep)
     np.maximum(sep, np.abs(lat * cos_dh - lon * sin_dh) - hw - e_ext_lat, out=sep)
-    valid = np.broadcast_to(a.valid[None], sep.shape)
+    valid = g.valid  # [A, 1, T]
     dist = np.where(valid, np.maximum(sep, 0.0), np.inf)
-    _put(out, "collision", ((sep < 0.0) & valid).any(-1))
-    for name, idx in (
-        ("dist_vehicle", cols["vehicle"]),
-        ("dist_pedestrian", cols["pedestrian"]),
-        ("dist_bicycle", cols["bicycle"]),
-        ("dist_static", cols["static"]),
-        ("dist_cone", cols["cone"]),
-        ("dist_construction", cols["construction"]),
+    _put(out, "collision", ((sep < 0.0) & valid).any(0))
+    for name, group in (
+        ("dist_vehicle", "vehicle"),
+        ("dist_pedestrian", "pedestrian"),
+        ("dist_bicycle", "bicycle"),
+        ("dist_static", "static"),
+        ("dist_cone", "cone"),
+        ("dist_construction", "construction"),
     ):
-        _put(out, name, np.minimum(dist[..., idx].min(-1, initial=np.inf), DIST_CAP_M))
+        _put(out, name, np.minimum(dist[rows[group]].min(0, initial=np.inf), DIST_CAP_M))
 
     # the ego's path ahead: a corridor bent with the path curvature (lateral of the path at
     # distance lon ≈ κ·lon²/2)
-    kappa = ctx["curvature"][..., None].astype(f32)
+    kappa = ctx["curvature"].astype(f32)  # [N, T]
     lat_path = lat - kappa * np.maximum(lon, 0.0) ** 2 / 2
-    in_corr = (np.abs(lat_path) < EGO_WIDTH_M / 2 + CORRIDOR_MARGIN_M + ext_lat) & valid
+    abs_lat_path = np.abs(lat_path)
+    in_corr = (abs_lat_path < EGO_WIDTH_M / 2 + CORRIDOR_MARGIN_M + ext_lat) & valid
     gap_ahead = lon - EGO_HALF_LENGTH_M - ext_lon  # from the front bumper
     ahead = in_corr & (gap_ahead > -EGO_HALF_LENGTH_M)
     gap0 = np.maximum(gap_ahead, 0.0)
-    v_lon = scene.agent_vx[None] * c + scene.agent_vy[None] * s  # agent velocity, ego frame
-    v_lat = scene.agent_vy[None] * c - scene.agent_vx[None] * s
-    ego_v = p.speed[..., None]
-    _put(out, "ttc", _ttc(lon, lat, v_lon - ego_v, v_lat, ext_lon, ext_lat, valid))
-    vru, st = cols["vru"], cols["static"]
-    _put(out, "vru_in_path", _masked_min(gap0[..., vru], ahead[..., vru], DIST_CAP_M))
-    _put(out, "static_in_path", _masked_min(gap0[..., st], ahead[..., st], DIST_CAP_M))
-    ped = cols["pedestrian"]
-    on_cw = np.broadcast_to(a.on_crosswalk[None][..., ped], dist[..., ped].shape)
-    _put(out, "vru_on_crosswalk", _masked_min(dist[..., ped], on_cw, DIST_CAP_M))
+    v_lon = g.vx * c + g.vy * s  # agent velocity, ego frame
+    v_lat = g.vy * c - g.vx * s
+    ego_v = p.speed  # [N, T] float64
+    _put(out, "ttc", _ttc(lon, lat, v_lon, v_lat, ext_lon, ext_lat, valid, ego_v))
+    vru, st, ped = rows["vru"], rows["static"], rows["pedestrian"]
+    _put(out, "vru_in_path", _masked_min(gap0[vru], ahead[vru], DIST_CAP_M))
+    _put(out, "static_in_path", _masked_min(gap0[st], ahead[st], DIST_CAP_M))
+    _put(out, "vru_on_crosswalk", _masked_min(dist[ped], g.on_crosswalk[ped], DIST_CAP_M))
+    vru_near = np.hypot(dx[vru], dy[vru]) < 20.0
+    _put(out, "vrus_near", (vru_near & valid[vru]).sum(0))
 
-    # ---- vehicles only from here: work on their columns
-    v = cols["vehicle"]
-    lon, lat, lat_path = lon[..., v], lat[..., v], lat_path[..., v]
-    cos_dh, sin_dh = cos_dh[..., v], sin_dh[..., v]
-    ext_lon, valid_v = ext_lon[..., v], valid[..., v]
-    in_corr, ahead, gap_ahead, gap0 = (
-        in_corr[..., v],
-        ahead[..., v],
-        gap_ahead[..., v],
-        gap0[..., v],
-    )
-    v_lon, v_lat, dist = v_lon[..., v], v_lat[..., v], dist[..., v]
-    speed = scene.agent_speed[None][..., v]
+    # ---- vehicles only from here: their rows (views)
+    v = rows["vehicle"]
+    lon, lat, abs_lon = lon[v], lat[v], abs_lon[v]
+    lat_path, abs_lat_path = lat_path[v], abs_lat_path[v]
+    cos_dh, sin_dh, ext_lon, valid_v = cos_dh[v], sin_dh[v], ext_lon[v], valid[v]
+    in_corr, ahead, gap_ahead, gap0 = in_corr[v], ahead[v], gap_ahead[v], gap0[v]
+    v_lon, v_lat, dist = v_lon[v], v_lat[v], dist[v]
+    speed = g.speed[v]  # [Av, 1, T]
     same_dir = cos_dh > 0.5  # moving roughly our way (not oncoming, not crossing)
+    in_front = lon > 0  # centre ahead of the footprint centre
     lead_gap = np.where(ahead & same_dir, gap0, np.inf)
-    lead = np.argmin(lead_gap, axis=-1)[..., None] if lead_gap.shape[-1] else None
-    if lead is not None:
-        gap = np.take_along_axis(lead_gap, lead, -1)[..., 0]
+    if len(lead_gap):
+        gap = lead_gap.min(0)
         has_lead = np.isfinite(gap)
-        lead_v = np.take_along_axis(v_lon, lead, -1)[..., 0]
-        accel = np.broadcast_to(scene._agent_accel[None][..., v], lead_gap.shape)
-        lead_a = np.take_along_axis(accel, lead, -1)[..., 0]
+        lead_v, lead_a = _at_first_min(lead_gap, v_lon, g.accel[v])
     else:
         gap = np.full(p.shape, np.inf)
         has_lead = np.zeros(p.shape, bool)
@@ -529,49 +607,43 @@ def _agent_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
 
     # vehicles moving into the corridor ahead (cut-in), the one behind, adjacent lanes
     toward = -np.sign(lat_path) * v_lat > 0.3
-    w = ctx["lane_width"][..., None].astype(f32)
-    near_lane = np.abs(lat_path) < EGO_WIDTH_M / 2 + CORRIDOR_MARGIN_M + w + 1.0
+    w = ctx["lane_width"].astype(f32)  # [N, T]
+    near_lane = abs_lat_path < EGO_WIDTH_M / 2 + CORRIDOR_MARGIN_M + w + 1.0
     cut = valid_v & toward & near_lane & ~in_corr & (gap_ahead > 0) & (gap_ahead < 40.0)
     _put(out, "cut_in", _masked_min(gap_ahead, cut, DIST_CAP_M))
     rear = np.maximum(-lon - EGO_HALF_LENGTH_M - ext_lon, 0.0)
     _put(out, "trailing_gap", _masked_min(rear, in_corr & same_dir & (lon < 0), DIST_CAP_M))
-    band = valid_v & same_dir & (np.abs(lat_path) > w * 0.5) & (np.abs(lat_path) < w * 1.5)
+    band = valid_v & same_dir & (abs_lat_path > w * 0.5) & (abs_lat_path < w * 1.5)
     left_band, right_band = band & (lat_path > 0), band & (lat_path < 0)
-    front = gap0
-    _put(out, "left_front_gap", _masked_min(front, left_band & (lon > 0), DIST_CAP_M))
-    _put(out, "left_rear_gap", _masked_min(rear, left_band & (lon <= 0), DIST_CAP_M))
-    _put(out, "right_front_gap", _masked_min(front, right_band & (lon > 0), DIST_CAP_M))
-    _put(out, "right_rear_gap", _masked_min(rear, right_band & (lon <= 0), DIST_CAP_M))
-    slower = band & (v_lon < ego_v - 0.5) & (np.abs(lon) < 30.0)
-    if slower.shape[-1]:
-        pick = np.argmin(np.where(slower, np.abs(lon), np.inf), axis=-1)[..., None]
-        has = slower.any(-1)
-        rel_pos = -np.take_along_axis(lon, pick, -1)[..., 0]
-        rel_v = p.speed - np.take_along_axis(v_lon, pick, -1)[..., 0]
+    front, behind = gap0, lon <= 0
+    _put(out, "left_front_gap", _masked_min(front, left_band & in_front, DIST_CAP_M))
+    _put(out, "left_rear_gap", _masked_min(rear, left_band & behind, DIST_CAP_M))
+    _put(out, "right_front_gap", _masked_min(front, right_band & in_front, DIST_CAP_M))
+    _put(out, "right_rear_gap", _masked_min(rear, right_band & behind, DIST_CAP_M))
+    slower = band & (v_lon < ego_v - 0.5) & (abs_lon < 30.0)
+    if len(slower):
+        has = slower.any(0)
+        pick_lon, pick_v = _at_first_min(np.where(slower, abs_lon, np.inf), lon, v_lon)
+        rel_pos, rel_v = -pick_lon, p.speed - pick_v
     else:
         has, rel_pos, rel_v = np.zeros(p.shape, bool), np.zeros(p.shape), np.zeros(p.shape)
     _put(out, "overtake_rel_pos", np.where(has, rel_pos, -DIST_CAP_M))
     _put(out, "overtake_rel_speed", np.where(has, rel_v, 0.0))
     centre_dist = np.hypot(lon, lat)
-    oncoming = valid_v & (cos_dh < -0.85) & (lon > 0) & (speed > 0.5)
+    oncoming = valid_v & (cos_dh < -0.85) & in_front & (speed > 0.5)
     _put(out, "oncoming_vehicle", _masked_min(centre_dist, oncoming, DIST_CAP_M))
-    crossing = valid_v & (np.abs(sin_dh) > 0.6) & (lon > 0) & (lon < 60) & toward
-    cross_t = np.abs(lat_path) / np.maximum(np.abs(v_lat), 1e-3)
+    crossing = valid_v & (np.abs(sin_dh) > 0.6) & in_front & (lon < 60) & toward
+    cross_t = abs_lat_path / np.maximum(np.abs(v_lat), 1e-3)
     _put(out, "crossing_vehicle_time", _masked_min(cross_t, crossing, TIME_CAP_S))
     near30 = (centre_dist < 30.0) & valid_v
-    _put(out, "vehicles_near", near30.sum(-1))
-    vru_near = np.hypot(*(np.stack([dx[..., vru], dy[..., vru]]))) < 20.0
-    _put(out, "vrus_near", (vru_near & valid[..., vru]).sum(-1))
-    long = scene.agent_half_length[v] * 2 > 8.0
-    _put(out, "long_vehicle_near", np.minimum(dist[..., long].min(-1, initial=np.inf), DIST_CAP_M))
-    _put(
-        out,
-        "fast_vehicle_speed",
-        np.max(np.broadcast_to(speed, near30.shape), axis=-1, where=near30, initial=0.0),
-    )
+    _put(out, "vehicles_near", near30.sum(0))
+    long = g.half_length[v, 0, 0] * 2 > 8.0  # [Av]
+    _put(out, "long_vehicle_near", np.minimum(dist[long].min(0, initial=np.inf), DIST_CAP_M))
+    # speeds are ≥ 0, so 0 stands for "no vehicle near"
+    _put(out, "fast_vehicle_speed", np.where(near30, speed, 0.0).max(0, initial=0.0))
     lane_traffic = ahead & same_dir & (gap_ahead < 50.0)
-    cnt = lane_traffic.sum(-1)
-    total_v = np.sum(v_lon, axis=-1, where=lane_traffic)
+    cnt = lane_traffic.sum(0)
+    total_v = np.where(lane_traffic, v_lon, 0.0).sum(0)
     _put(out, "lane_traffic_speed", np.where(cnt > 0, total_v / np.maximum(cnt, 1), p.speed))
 
 
@@ -583,21 +655,38 @@ def _ttc(
     ext_lon: np.ndarray,
     ext_lat: np.ndarray,
     valid: np.ndarray,
+    ego_v: np.ndarray,
 ) -> np.ndarray:
     """Earliest τ ≥ 0 at which the boxes overlap when both keep their velocities (ego frame,
-    headings fixed), min over agents, capped at TIME_CAP_S. Agents already overlapping give 0.
+    headings fixed), min over agents, capped at TIME_CAP_S: [N, T] from [A, N, T] agent
+    quantities (agent velocities absolute; ``ego_v`` [N, T] the ego's speed along its
+    heading). Agents already overlapping give 0.
 
     Overlap along one axis is |x + v τ| < e: an interval of τ; the boxes collide on the
     intersection of the two axes' intervals (exact for parallel boxes).
+
+    Only triples that can overlap within the cap are solved: along an axis whose gap
+    |x| - e exceeds the distance the closing speed |v| covers in TIME_CAP_S, the interval
+    starts after the cap or lies in the past. The test runs in float32 with 1 m to spare
+    for its rounding, so every triple it drops would only have given a value ≥ the cap.
     """
-    e_lon = EGO_HALF_LENGTH_M + ext_lon
+    e_lon = EGO_HALF_LENGTH_M + ext_lon  # [A, N, T]
     e_lat = EGO_WIDTH_M / 2 + ext_lat
-    lo1, hi1 = _overlap_interval(lon, v_lon, e_lon)
-    lo2, hi2 = _overlap_interval(lat, v_lat, e_lat)
-    start = np.maximum(np.maximum(lo1, lo2), 0.0)
-    end = np.minimum(hi1, hi2)
-    hit = valid & (start <= end)
-    return np.minimum(np.where(hit, start, np.inf).min(-1, initial=np.inf), TIME_CAP_S)
+    v_rel = v_lon - ego_v.astype(np.float32)
+    soon = (np.abs(lon) - e_lon < TIME_CAP_S * np.abs(v_rel) + 1.0) & valid
+    soon &= np.abs(lat) - e_lat < TIME_CAP_S * np.abs(v_lat) + 1.0
+    k = np.flatnonzero(soon)  # [M] flat (agent, plan, step) indices
+    nt = k % ego_v.size  # flat (plan, step) of each
+    # the interval along lon in float64: relative to the ego's float64 speed
+    lo1, hi1 = _overlap_interval(
+        lon.ravel()[k], v_lon.ravel()[k] - ego_v.ravel()[nt], e_lon.ravel()[k]
+    )
+    lo2, hi2 = _overlap_interval(lat.ravel()[k], v_lat.ravel()[k], e_lat.ravel()[k])
+    start = np.maximum(np.maximum(lo1, lo2), 0.0)  # [M]
+    hit = start <= np.minimum(hi1, hi2)
+    ttc = np.full(ego_v.size, np.inf)
+    np.minimum.at(ttc, nt[hit], start[hit])
+    return np.minimum(ttc, TIME_CAP_S).reshape(ego_v.shape)
 
 
 def _overlap_interval(x: np.ndarray, v: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

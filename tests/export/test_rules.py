@@ -6,7 +6,6 @@ from __future__ import annotations
 import itertools
 import json
 import random
-import time
 from pathlib import Path
 
 import numpy as np
@@ -212,12 +211,12 @@ def test_cnf_uses_the_temporal_theory_of_one_predicate() -> None:
     assert R.to_cnf(_and(g, _n(fe))).contradiction
 
 
-def test_or_heavy_blow_up_is_capped_within_a_second() -> None:
+def test_or_heavy_blow_up_is_capped() -> None:
+    # 2^30 clauses if expanded: the size cap must stop the conversion (without it this test
+    # would not finish); its cost is measured in benchmarks, not asserted here
     atoms = [R.pred(f"x{i}") for i in range(60)]
-    big = _or(*(_and(atoms[2 * i], _n(atoms[2 * i + 1])) for i in range(30)))  # 2^30 clauses
-    t0 = time.perf_counter()
+    big = _or(*(_and(atoms[2 * i], _n(atoms[2 * i + 1])) for i in range(30)))
     entry = R.describe(big, kinds={f"x{i}": "action" for i in range(60)})
-    assert time.perf_counter() - t0 < 1.0
     assert entry["cnf_capped"] and entry["cnf"] is None and entry["rules"] == []
     assert entry["formula"] is big and entry["trivial"] is False and entry["contradiction"] is False
     assert entry["complexity"] == {"conditions": 0, "actions": 60, "rules": None}

@@ -197,3 +197,164 @@ def test_bad_plan_input_is_rejected_clearly(index: MapIndex) -> None:
         signals_for(sc, bad)
     with pytest.raises(ValueError, match="steps"):
         signals_for(sc, np.zeros((1, T - 1, 3)))
+
+
+def _random_agents(rng: np.random.Generator, count: int, ego_x: np.ndarray) -> AgentTracks:
+    """Agents of every category around the ego's path, moving at constant random velocities
+    (a quarter of them standing still)."""
+    cats = rng.choice(list(CATEGORY_CODES), count)
+    x0 = rng.uniform(ego_x.min() - 20, ego_x.max() + 40, count)
+    y0 = rng.uniform(-12, 8, count)
+    speed = np.where(rng.random(count) < 0.25, 0.0, rng.uniform(0.5, 15, count))
+    head = rng.uniform(-np.pi, np.pi, count)
+    vx, vy = speed * np.cos(head), speed * np.sin(head)
+    xs, ys = X0 + x0 + np.outer(TIME, vx), Y0 + y0 + np.outer(TIME, vy)
+    return AgentTracks(
+        xs,
+        ys,
+        np.broadcast_to(head, xs.shape).copy(),
+        np.broadcast_to(vx, xs.shape).copy(),
+        np.broadcast_to(vy, xs.shape).copy(),
+        rng.random(xs.shape) < 0.9,
+        rng.uniform(0.5, 12, count),
+        rng.uniform(0.5, 2.6, count),
+        np.array([CATEGORY_CODES[c] for c in cats]),
+    )
+
+
+def test_signals_do_not_depend_on_the_order_of_the_agents(index: MapIndex) -> None:
+    rng = np.random.default_rng(7)
+    ego_x = -55 + 9 * TIME
+    a = _random_agents(rng, 30, ego_x)
+    order = rng.permutation(30)
+    b = AgentTracks(
+        *(getattr(a, f)[:, order] for f in ("x", "y", "heading", "vx", "vy", "valid")),
+        a.length[order],
+        a.width[order],
+        a.category[order],
+    )
+    p = plan(ego_x, np.full(T, -1.75))
+    sig_a, sig_b = signals_for(Scene(index, a, DT), p), signals_for(Scene(index, b, DT), p)
+    # equal up to float32 summation order (lane_traffic_speed averages vehicles in order)
+    np.testing.assert_allclose(sig_a, sig_b, rtol=1e-6, atol=1e-6)
+
+
+def _overlap(x: np.ndarray, v: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """τ-interval [lo, hi] where |x + v τ| < e; without speed always (inside) or never."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (-e - x) / v, (e - x) / v
+    inside = np.abs(x) < e
+    lo = np.where(v == 0, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+    hi = np.where(v == 0, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+    return lo, hi
+
+
+def test_ttc_is_the_earliest_overlap_over_all_agents(index: MapIndex) -> None:
+    """Against a direct float64 solve of every (step, agent) pair, agent by agent and all
+    together: the channel may skip pairs that cannot overlap within the cap, never one that
+    can."""
+    rng = np.random.default_rng(11)
+    ego_x = -55 + 9 * TIME
+    a = _random_agents(rng, 40, ego_x)
+    p = plan(ego_x, np.full(T, -1.75))
+
+    c, s = np.cos(p.heading[0])[:, None], np.sin(p.heading[0])[:, None]  # [T, 1]
+    offset = (EGO_FRONT_M - 1.127) / 2  # footprint centre ahead of the rear axle
+    dx = a.x - (p.x[0, :, None] + c * offset)
+    dy = a.y - (p.y[0, :, None] + s * offset)
+    lon, lat = dx * c + dy * s, dy * c - dx * s
+    dh = a.heading - p.heading[0][:, None]
+    cdh, sdh = np.abs(np.cos(dh)), np.abs(np.sin(dh))
+    e_lon = (EGO_FRONT_M + 1.127) / 2 + a.length / 2 * cdh + a.width / 2 * sdh
+    e_lat = 2.297 / 2 + a.length / 2 * sdh + a.width / 2 * cdh
+    v_lon = a.vx * c + a.vy * s - p.speed[0][:, None]
+    v_lat = a.vy * c - a.vx * s
+    lo_lon, hi_lon = _overlap(lon, v_lon, e_lon)
+    lo_lat, hi_lat = _overlap(lat, v_lat, e_lat)
+    start = np.maximum(np.maximum(lo_lon, lo_lat), 0.0)
+    hit = a.valid & (start <= np.minimum(hi_lon, hi_lat))
+    expected = np.minimum(np.where(hit, start, np.inf), 10.0)  # [T, A]
+    assert ((expected > 5) & (expected < 10)).sum() > 50  # overlaps up to the cap to find
+    for j in range(a.num_agents):
+        alone = AgentTracks(
+            *(getattr(a, f)[:, j : j + 1] for f in ("x", "y", "heading", "vx", "vy", "valid")),
+            a.length[j : j + 1],
+            a.width[j : j + 1],
+            a.category[j : j + 1],
+        )
+        ttc = channel(signals_for(Scene(index, alone, DT), p), "ttc")
+        np.testing.assert_allclose(ttc, expected[:, j], atol=1e-3, err_msg=f"agent {j}")
+    ttc = channel(signals_for(Scene(index, a, DT), p), "ttc")
+    np.testing.assert_allclose(ttc, expected.min(1), atol=1e-3)
+
+
+def test_ttc_of_a_pedestrian_reaching_the_path_late_from_the_side(index: MapIndex) -> None:
+    ego_x = np.full(T, -50.0)  # standing; its footprint centre is 1.461 m ahead of the axle
+    ped_y = -1.75 + 12 - 1.2 * TIME  # walking towards the ego's side at 1.2 m/s
+    ped = ("pedestrian", np.full(T, -50 + 1.461), ped_y, -np.pi / 2, 0.6, 0.6)
+    sig = signals_for(Scene(index, agents(ped), DT), plan(ego_x, np.full(T, -1.75)))
+    gap = ped_y - (-1.75) - 2.297 / 2 - 0.3  # from the ego's left side to the box
+    np.testing.assert_allclose(channel(sig, "ttc"), np.minimum(gap / 1.2, 10.0), atol=1e-3)
+    assert channel(sig, "ttc")[0] > 8.5  # late in the horizon: a pair near the cap
+
+
+def test_region_channels_do_not_depend_on_which_grids_are_built(index: MapIndex) -> None:
+    """A region's grid is built on first use by a point near one of its features; after
+    that every point is queried, and far ones must still come out at the cap."""
+    fresh = MapIndex(index.map)
+    far, entering = (
+        plan(-60 + 2 * TIME, np.full(T, -1.75)),
+        plan(-45 + 12 * TIME, np.full(T, -1.75)),
+    )
+    both = Plans(
+        *(
+            np.concatenate([getattr(far, f), getattr(entering, f)])
+            for f in ("x", "y", "heading", "speed", "accel")
+        )
+    )
+    sc = Scene(fresh, AgentTracks.empty(T), DT)
+    assert not fresh.has_region_grid("intersections")
+    first = signals_for(sc, both)
+    assert fresh.has_region_grid("intersections")
+    assert (first[0, :, SIGNAL_INDEX["in_intersection"]] == -10.0).all()
+    np.testing.assert_array_equal(signals_for(sc, both), first)
+
+
+def test_each_distance_channel_measures_its_own_categories(index: MapIndex) -> None:
+    """One 1 m box of each category in the ego's lane ahead, nearest first in the order below:
+    the static channel takes the nearest static object of any kind."""
+    ego_x = np.full(T, -50.0)  # standing
+    order = ["generic_object", "bicycle", "czone_sign", "vehicle", "traffic_cone"]
+    order += ["pedestrian", "barrier"]
+    gaps = {cat: 3.0 + 4 * k for k, cat in enumerate(order)}  # front bumper to box
+    tracks = [
+        (cat, np.full(T, -50 + EGO_FRONT_M + gap + 0.5), np.full(T, -1.75), 0.0, 1.0, 1.0)
+        for cat, gap in gaps.items()
+    ]
+    sig = signals_for(Scene(index, agents(*tracks), DT), plan(ego_x, np.full(T, -1.75)))
+    expected = {
+        "dist_vehicle": gaps["vehicle"],
+        "dist_pedestrian": gaps["pedestrian"],
+        "dist_bicycle": gaps["bicycle"],
+        "dist_static": gaps["generic_object"],
+        "dist_cone": gaps["traffic_cone"],
+        "dist_construction": gaps["czone_sign"],
+        "static_in_path": gaps["generic_object"],
+        "vru_in_path": gaps["bicycle"],
+    }
+    for name, gap in expected.items():
+        np.testing.assert_allclose(channel(sig, name), gap, atol=1e-4, err_msg=name)
+
+
+def test_heading_across_the_wrap_gives_a_smooth_yaw_rate(index: MapIndex) -> None:
+    """A westbound plan turning through ±π: the yaw rate stays the turn's (np.unwrap's case)."""
+    rate = 0.2  # rad/s, to the left
+    heading = np.pi - 0.4 + rate * TIME
+    x = X0 + 40 - 6 * TIME
+    y = Y0 - 1.75 + np.zeros(T)
+    wrapped = (heading + np.pi) % (2 * np.pi) - np.pi  # jumps from +π to -π mid-plan
+    assert np.abs(np.diff(wrapped)).max() > np.pi
+    p = Plans(x[None], y[None], wrapped[None], np.full((1, T), 6.0), np.zeros((1, T)))
+    sig = signals_for(Scene(index, AgentTracks.empty(T), DT), p)
+    np.testing.assert_allclose(channel(sig, "yaw_rate"), rate, atol=1e-5)
+    np.testing.assert_allclose(channel(sig, "yaw_accel"), 0.0, atol=1e-3)
