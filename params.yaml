@@ -138,7 +138,7 @@ evaluation:
   replan_hz: 10.0              # 20 | 10 | 5
   split: test                  # the held-out logs (val for development; never tune on test)
   scenarios_per_type: 2        # scenarios per type (seeded pick; never tuned on); 2 keeps `dvc repro` short
-  scorers: [sln, er, nc]
+  scorers: [sln, crisp, er, nc]   # crisp: the extracted rules (hard semantics)
   modes: [non_reactive, reactive]
   ablation_scenarios_per_type: 1
   ablation_num_proposals: [3, 5, 10, 15, 20, 30]

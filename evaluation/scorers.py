@@ -1,7 +1,7 @@
 """The candidate scorers compared in the evaluation, all on the same signals [N, T, S].
 
 * `SlnScorer`: the learned ensemble (the exported ONNX graph, soft semantics).
-* `CrispScorer`: its extracted rules with hard semantics (`export.rules.robustness`).
+* `CrispScorer`: its extracted rules with hard semantics (the network in hard mode).
 * `ExpertRules` (ER): a re-implementation of the PDM-Closed scorer (Dauner et al. 2023) on our
   signals: multipliers no at-fault collision {0, 0.5, 1}, drivable area, driving direction
   {0, 0.5, 1}, times the weighted mean of progress (5, relative to the best candidate), TTC
@@ -95,23 +95,27 @@ class SlnScorer:
 
 
 class CrispScorer:
-    """The ensemble's extracted rules (models/<type>/rules.json), evaluated with hard
-    semantics on the candidates' predicate values (`export.rules.robustness`). The ensemble's
-    formula is evaluated with member 0's θ, as `export.scorer.Scorer.explain` does."""
+    """The ensemble's extracted rules with hard semantics: the trained network in hard mode
+    (argmax of every selection gate, sign of every negation weight, exact min/max), which is
+    the formula `export.rules` extracts before simplification (tests/export/test_rules.py
+    checks the two agree), each member with its own θ. Evaluated with torch, which the
+    evaluation may import (the deployed runtime, `export.scorer`, does not)."""
 
     def __init__(self, model_dir: Path | str, threads: int = 1) -> None:
-        from export.rules import load
-        from export.scorer import Scorer
+        import torch
 
-        self.scorer = Scorer.load(model_dir, threads=threads)
-        self.rules = load(Path(model_dir) / "rules.json")
+        from training.train import load_checkpoint
+
+        torch.set_num_threads(threads)
+        self.model, _ = load_checkpoint(Path(model_dir) / "ensemble.pt")
 
     def score(self, signals: np.ndarray) -> np.ndarray:
-        from export.rules import evaluate_all
+        import torch
 
-        values = self.scorer.predicate_values(signals)[:, 0]  # [N, T, P], member 0's θ
-        names = [p["name"] for p in self.rules["predicates"]]
-        return evaluate_all(self.rules["ensemble"]["formula"], values, names).astype(np.float32)
+        with torch.no_grad():
+            score, _ = self.model(torch.from_numpy(np.array(signals, dtype=np.float32)),
+                                  hard=True)
+        return score.numpy()
 
 
 class CriticScorer:

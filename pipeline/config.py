@@ -165,7 +165,7 @@ class EvaluationConfig(_Section):
     replan_hz: float = Field(10.0, gt=0, description="20, 10 or 5 Hz")
     split: Literal["test", "val", "train"] = "test"  # held-out logs; never tune on test
     scenarios_per_type: int = Field(3, ge=1, description="test scenarios per type (seeded pick)")
-    scorers: list[Literal["sln", "crisp", "er", "nc"]] = ["sln", "er", "nc"]
+    scorers: list[Literal["sln", "crisp", "er", "nc"]] = ["sln", "crisp", "er", "nc"]
     modes: list[Literal["non_reactive", "reactive"]] = ["non_reactive", "reactive"]
     # ablations run the SLN scorer, non-reactive, on this many scenarios per type
     ablation_scenarios_per_type: int = Field(1, ge=0)

@@ -1,0 +1,46 @@
+"""The crisp scorer of the evaluation is the extracted rules: the hard network of a saved
+checkpoint scores every candidate exactly as `export.rules.robustness` of the extracted
+ensemble formula (members with their own θ)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from evaluation.scorers import CrispScorer, make_scorer
+from export import rules as R
+from features.catalogue import SIGNAL_NAMES
+from pipeline.config import load_config
+from training.train import build_model, save_checkpoint
+
+ROOT = Path(__file__).resolve().parents[2]
+NAMES = ["InDrivable", "SafeTTC", "Stop", "LeadClose", "TrafficLightRed"]
+
+
+def test_crisp_scorer_equals_the_extracted_rules(tmp_path: Path) -> None:
+    cfg = load_config(ROOT / "params.yaml", {"training.members": 3})
+    torch.manual_seed(0)
+    model = build_model(cfg, NAMES)
+    save_checkpoint(tmp_path / "ensemble.pt", model, cfg, "stopping", NAMES, None)
+    rng = np.random.default_rng(0)
+    signals = rng.normal(0.0, 3.0, (9, 80, len(SIGNAL_NAMES))).astype(np.float32)
+    crisp = CrispScorer(tmp_path).score(signals)
+    assert crisp.shape == (9,) and crisp.dtype == np.float32
+    # the same formula through the rule extraction (each member's own predicate values)
+    with torch.no_grad():
+        x = model.predicates(torch.from_numpy(signals))  # [M, N, T, P]
+        members = np.stack([
+            R.robustness(R.extract(model, m), {n: x[m, ..., i].numpy()
+                                               for i, n in enumerate(NAMES)})
+            for m in range(3)])  # [M, N]
+        expected = model.ensemble(torch.from_numpy(members).T[None].float(), 1.0, True)[0]
+    np.testing.assert_array_equal(crisp, expected.numpy())
+
+
+def test_make_scorer_rejects_unknown_kinds(tmp_path: Path) -> None:
+    import pytest
+
+    with pytest.raises(ValueError, match="sln, crisp, er, nc"):
+        make_scorer("oracle", tmp_path)
