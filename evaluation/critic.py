@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from export.scorer import ScorerInputError
+from export.scorer import check_signals as _check_signals
 from features.tensors import _write_json, read_windows
 from pipeline.config import FloraConfig
 
@@ -411,31 +412,9 @@ def run(
 def check_signals(
     signals: np.ndarray, window_steps: int, signal_names: tuple[str, ...]
 ) -> np.ndarray:
-    """Validate candidate signals [N ≥ 1, T, S]; returns a C-contiguous float32 array.
-
-    The checks of `export.scorer.Scorer.check`; raises `CriticInputError`.
-    """
-    s_n = len(signal_names)
-    if not isinstance(signals, np.ndarray):
-        raise CriticInputError(f"signals: expected a numpy array, got {type(signals).__name__}")
-    if signals.ndim != 3 or signals.shape[0] < 1 or signals.shape[1:] != (window_steps, s_n):
-        raise CriticInputError(
-            f"signals: expected shape [N ≥ 1, {window_steps}, {s_n}], got "
-            f"{list(signals.shape)} (channels must be {', '.join(signal_names[:4])}, … in "
-            "metadata order)"
-        )
-    if signals.dtype != np.float32:
-        if not np.issubdtype(signals.dtype, np.floating):
-            raise CriticInputError(f"signals: expected float32, got {signals.dtype}")
-        signals = signals.astype(np.float32)
-    bad = ~np.isfinite(signals)
-    if bad.any():
-        cand, step, ch = np.argwhere(bad)[0]
-        raise CriticInputError(
-            f"signals: {int(bad.sum())} NaN/inf values, first at candidate {cand}, step "
-            f"{step}, channel {ch} ({signal_names[ch]!r})"
-        )
-    return np.ascontiguousarray(signals)
+    """Validate candidate signals [N ≥ 1, T, S] as `export.scorer.Scorer` does; raises
+    `CriticInputError`."""
+    return _check_signals(signals, window_steps, signal_names, CriticInputError)
 
 
 class Critic:

@@ -65,32 +65,7 @@ class Scorer:
 
     def check(self, signals: np.ndarray) -> np.ndarray:
         """Validate ``signals``; returns a C-contiguous float32 view/copy."""
-        if not isinstance(signals, np.ndarray):
-            raise ScorerInputError(f"signals: expected a numpy array, got {type(signals).__name__}")
-        if signals.ndim != 3:
-            raise ScorerInputError(
-                f"signals: expected shape [N, {self.window_steps}, "
-                f"{len(self.signal_names)}], got {list(signals.shape)}"
-            )
-        n, t, s = signals.shape
-        if n < 1 or t != self.window_steps or s != len(self.signal_names):
-            raise ScorerInputError(
-                f"signals: expected shape [N ≥ 1, {self.window_steps}, "
-                f"{len(self.signal_names)}], got {[n, t, s]} (channels must be "
-                f"{', '.join(self.signal_names[:4])}, … in metadata order)"
-            )
-        if signals.dtype != np.float32:
-            if not np.issubdtype(signals.dtype, np.floating):
-                raise ScorerInputError(f"signals: expected float32, got {signals.dtype}")
-            signals = signals.astype(np.float32)
-        bad = ~np.isfinite(signals)
-        if bad.any():
-            cand, step, ch = np.argwhere(bad)[0]
-            raise ScorerInputError(
-                f"signals: {int(bad.sum())} NaN/inf values, first at candidate "
-                f"{cand}, step {step}, channel {ch} ({self.signal_names[ch]!r})"
-            )
-        return np.ascontiguousarray(signals)
+        return check_signals(signals, self.window_steps, self.signal_names)
 
     def check_names(self, names: list[str] | tuple[str, ...]) -> None:
         """Raise unless ``names`` is exactly the model's channel order."""
@@ -163,3 +138,38 @@ class Scorer:
         for v in out:
             v.sort(key=lambda x: x.robustness)
         return out
+
+
+def check_signals(
+    signals: np.ndarray,
+    window_steps: int,
+    signal_names: tuple[str, ...],
+    error: type[ScorerInputError] = ScorerInputError,
+) -> np.ndarray:
+    """Validate candidate signals [N ≥ 1, T, S] against a model's metadata (shape, dtype,
+    NaN/inf) and return a C-contiguous float32 array; raises ``error`` (a ScorerInputError)."""
+    if not isinstance(signals, np.ndarray):
+        raise error(f"signals: expected a numpy array, got {type(signals).__name__}")
+    if signals.ndim != 3:
+        raise error(
+            f"signals: expected shape [N, {window_steps}, {len(signal_names)}], got "
+            f"{list(signals.shape)}"
+        )
+    n, t, s = signals.shape
+    if n < 1 or t != window_steps or s != len(signal_names):
+        raise error(
+            f"signals: expected shape [N ≥ 1, {window_steps}, {len(signal_names)}], got "
+            f"{[n, t, s]} (channels must be {', '.join(signal_names[:4])}, … in metadata order)"
+        )
+    if signals.dtype != np.float32:
+        if not np.issubdtype(signals.dtype, np.floating):
+            raise error(f"signals: expected float32, got {signals.dtype}")
+        signals = signals.astype(np.float32)
+    bad = ~np.isfinite(signals)
+    if bad.any():
+        cand, step, ch = np.argwhere(bad)[0]
+        raise error(
+            f"signals: {int(bad.sum())} NaN/inf values, first at candidate {cand}, step "
+            f"{step}, channel {ch} ({signal_names[ch]!r})"
+        )
+    return np.ascontiguousarray(signals)
