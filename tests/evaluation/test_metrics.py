@@ -6,8 +6,9 @@ The golden tests replay the nuPlan devkit's own metric test scenes
 code, so they are the reference these functions must reproduce. They are reference data of the
 devkit, not of this project, and live outside the repository in
 ``../shared/nuplan_metric_fixtures/`` (its README.md describes them); where that directory is
-missing, the golden tests skip with a reason that says so. Tolerances are the devkit's own
-(``metric_statistic_test``): statistics with atol 1e-2, time series rounded to 2 decimals.
+missing, the golden tests fail with a message that says so (as the devkit-DB tests do).
+Tolerances are the devkit's own (``metric_statistic_test``): statistics with atol 1e-2, time
+series rounded to 2 decimals.
 
 Scenes whose metric needs the devkit's Las Vegas map (drivable area, driving direction, route
 progress, speed limit) are replayed from the map-derived intermediate values the devkit
@@ -36,9 +37,9 @@ FIXTURES = Path(__file__).resolve().parents[3] / "shared" / "nuplan_metric_fixtu
 
 def scene(name: str) -> dict:
     path = FIXTURES / name
-    if not FIXTURES.is_dir():
-        pytest.skip(f"nuPlan devkit metric fixtures not found at {FIXTURES} (expected the "
-                    "shared checkout beside the repository): golden tests NOT run")
+    assert FIXTURES.is_dir(), (
+        f"nuPlan devkit metric fixtures not found at {FIXTURES} (expected the shared checkout "
+        "beside the repository): the golden tests cannot run without them")
     return json.loads(path.read_text())
 
 
