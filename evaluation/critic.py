@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from export.scorer import ScorerInputError
+from export.scorer import ScorerInputError, onnx_session
 from export.scorer import check_signals as _check_signals
 from features.tensors import _write_json, read_windows
 from pipeline.config import FloraConfig
@@ -425,17 +425,11 @@ class Critic:
     """
 
     def __init__(self, model_dir: Path, threads: int = 1) -> None:
-        import onnxruntime as ort
-
         self.model_dir = Path(model_dir)
         path = self.model_dir / MODEL_FILE
         if not path.exists():
             raise FileNotFoundError(f"{path}: no {MODEL_FILE} (run `flora critic` first)")
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        self._session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        self._session = onnx_session(path, threads)
         meta = self._session.get_modelmeta().custom_metadata_map
         self.metadata = dict(meta)
         self.scenario_type = meta.get("scenario_type", "")

@@ -186,7 +186,7 @@ class EgoTrajectory:
     def corners_xy(self) -> np.ndarray:
         """[T, 4, 2] m: the ego box's corners FL, RL, RR, FR (nuPlan's ``all_corners``)."""
         c = self.centre_xy
-        return _box_corners(c[:, 0], c[:, 1], self.heading, EGO_LENGTH_M, EGO_WIDTH_M)
+        return box_corners(c[:, 0], c[:, 1], self.heading, EGO_LENGTH_M, EGO_WIDTH_M)
 
 
 # --------------------------------------------------------- kinematics (state_extractors.py)
@@ -330,7 +330,7 @@ def is_comfortable(ego: EgoTrajectory) -> bool:
 # ------------------------------------------------------------------------------------- boxes
 
 
-def _box_corners(cx: np.ndarray, cy: np.ndarray, heading: np.ndarray, length: np.ndarray | float,
+def box_corners(cx: np.ndarray, cy: np.ndarray, heading: np.ndarray, length: np.ndarray | float,
                  width: np.ndarray | float) -> np.ndarray:
     """[..., 4, 2] corners FL, RL, RR, FR of boxes centred on (cx, cy)."""
     c, s = np.cos(heading)[..., None], np.sin(heading)[..., None]
@@ -349,8 +349,8 @@ def _boxes_collide(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> np.n
     near = (np.hypot(a[0] - b[0], a[1] - b[1])
             < (np.hypot(a[3], a[4]) + np.hypot(b[3], b[4])) / 2)
     if near.any():
-        pa = shapely.polygons(_box_corners(*(v[near] for v in a)))
-        pb = shapely.polygons(_box_corners(*(v[near] for v in b)))
+        pa = shapely.polygons(box_corners(*(v[near] for v in a)))
+        pb = shapely.polygons(box_corners(*(v[near] for v in b)))
         out[near] = shapely.intersects(pa, pb)
     return out
 
@@ -461,7 +461,7 @@ def find_collisions(ego: EgoTrajectory, agents: AgentTracks,
 def _front_edge_touches(ego: EgoTrajectory, t: int, agents: AgentTracks, a: int) -> bool:
     corners = ego.corners_xy[t]
     front = shapely.linestrings(corners[[0, 3]])  # FL → FR
-    box = shapely.polygons(_box_corners(agents.x[t, a], agents.y[t, a], agents.heading[t, a],
+    box = shapely.polygons(box_corners(agents.x[t, a], agents.y[t, a], agents.heading[t, a],
                                         agents.length[a], agents.width[a]))
     return bool(shapely.intersects(front, box))
 

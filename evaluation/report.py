@@ -218,11 +218,10 @@ def _bird_eye_plots(cfg: FloraConfig, records: list[dict], figures: Path
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from etl.nuplan_db import read_log
-    from etl.nuplan_map import load_map
-    from evaluation.proposals import EgoState, pdm_proposals
+    from evaluation.metrics import box_corners
+    from evaluation.proposals import pdm_proposals
     from evaluation.scorers import SlnScorer
-    from features.scenes import log_scene
+    from evaluation.stage import load_scenario
     from features.signals import Plans, footprint_corners, signals_for
 
     out = []
@@ -235,16 +234,10 @@ def _bird_eye_plots(cfg: FloraConfig, records: list[dict], figures: Path
         model_dir = cfg.path("models") / typ
         if not (model_dir / "scorer.onnx").exists():
             continue
-        log = read_log(cfg.path("logs") / f"{r['log_name']}.db")
-        m = load_map(cfg.path("maps"), log.map_name)
-        f0 = int(r["start_frame"])
-        scenes = log.scenes.sort("first_frame")
-        k = int(np.clip(np.searchsorted(scenes["first_frame"].to_numpy(), f0, side="right") - 1,
-                        0, None))
-        ids = scenes["roadblock_ids"][k].to_list() if len(scenes) else None
-        scene = log_scene(log, m, f0, cfg.etl.window_steps, ids, 1.0 / cfg.etl.hz)
-        e0 = log.ego.slice(f0, 1).row(0, named=True)
-        ego = EgoState(e0["x"], e0["y"], e0["heading"], e0["v_lon"], e0["a_lon"])
+        _, scene, ego = load_scenario(cfg.path("logs") / f"{r['log_name']}.db", cfg.path("maps"),
+                                      int(r["start_frame"]), cfg.etl.window_steps,
+                                      1.0 / cfg.etl.hz)
+        m = scene.index.map
         plans, _ = pdm_proposals(scene, ego, scene.route_mask, cfg.evaluation.num_proposals,
                                  cfg.evaluation.proposals.speed_fractions,
                                  cfg.evaluation.proposals.lateral_offsets_m)
@@ -257,9 +250,9 @@ def _bird_eye_plots(cfg: FloraConfig, records: list[dict], figures: Path
         win = 45.0
         _draw_map(ax, m, ego, win)
         a = scene.agents
-        for j in np.flatnonzero(a.valid[0]):
-            c = footprint_corners_of_box(a.x[0, j], a.y[0, j], a.heading[0, j], a.length[j],
-                                         a.width[j])
+        seen_now = np.flatnonzero(a.valid[0])
+        for c in box_corners(a.x[0, seen_now], a.y[0, seen_now], a.heading[0, seen_now],
+                             a.length[seen_now], a.width[seen_now]):  # [4, 2] each
             ax.fill(c[:, 0], c[:, 1], color="tab:orange", alpha=0.6)
         for n in range(plans.shape[0]):
             ax.plot(plans.x[n], plans.y[n], color="tab:green" if n == best else "0.5",
@@ -281,15 +274,6 @@ def _bird_eye_plots(cfg: FloraConfig, records: list[dict], figures: Path
         out.append((path, f"{typ}: candidates at the first re-plan, the SLN's choice in green; "
                           "per candidate its score and the violated rules (worst first)"))
     return out
-
-
-def footprint_corners_of_box(x: float, y: float, h: float, length: float, width: float
-                             ) -> np.ndarray:
-    """Corners [4, 2] of a box centred at (x, y)."""
-    c, s = np.cos(h), np.sin(h)
-    dx = np.array([1, 1, -1, -1]) * length / 2
-    dy = np.array([1, -1, -1, 1]) * width / 2
-    return np.column_stack([x + c * dx - s * dy, y + s * dx + c * dy])
 
 
 def _draw_map(ax, m, ego, win: float) -> None:

@@ -114,34 +114,43 @@ def _sim_config(cfg: FloraConfig, overrides: dict | None = None):
     )
 
 
+def load_scenario(db: Path, maps_dir: Path, start_frame: int, steps: int, dt_s: float):
+    """(log, scene of ``steps`` frames from ``start_frame`` with its scene's route, the ego's
+    state at the start) of one logged scenario."""
+    from etl.nuplan_db import read_log
+    from etl.nuplan_map import load_map
+    from evaluation.proposals import EgoState
+    from features.scenes import log_scene
+
+    log = read_log(db)
+    m = load_map(maps_dir, log.map_name)
+    scenes = log.scenes.sort("first_frame")
+    k = int(np.clip(np.searchsorted(scenes["first_frame"].to_numpy(), start_frame,
+                                    side="right") - 1, 0, None))
+    ids = scenes["roadblock_ids"][k].to_list() if len(scenes) else None
+    scene = log_scene(log, m, start_frame, steps, ids, dt_s)
+    e0 = log.ego.slice(start_frame, 1).row(0, named=True)
+    return log, scene, EgoState(e0["x"], e0["y"], e0["heading"], e0["v_lon"], e0["a_lon"])
+
+
 def run_scenario(job: tuple) -> list[dict]:
     """Worker (spawn-safe): every scorer × mode, the expert, and the ablations of one
     scenario. Returns one record per run."""
     from dataclasses import replace
 
-    from etl.nuplan_db import read_log
-    from etl.nuplan_map import load_map
     from evaluation.metrics import scenario_metrics, trajectory_of
-    from evaluation.proposals import EgoState
     from evaluation.scorers import make_scorer
     from evaluation.simulator import simulate
-    from features.scenes import ego_plan, log_scene
+    from features.scenes import ego_plan
 
     cfg_json, row, logs_dir, maps_dir, models_dir, ablate = job
     cfg = FloraConfig.model_validate_json(cfg_json)
     e = cfg.evaluation
     typ, f0 = row["scenario_type"], int(row["start_frame"])
     base = _sim_config(cfg)
-    log = read_log(Path(logs_dir) / f"{row['log_name']}.db")
-    m = load_map(maps_dir, log.map_name)
-    scenes = log.scenes.sort("first_frame")
-    k = int(np.clip(np.searchsorted(scenes["first_frame"].to_numpy(), f0, side="right") - 1,
-                    0, None))
-    ids = scenes["roadblock_ids"][k].to_list() if len(scenes) else None
     dt = 1.0 / cfg.etl.hz
-    scene = log_scene(log, m, f0, base.steps + base.horizon, ids, dt)
-    e0 = log.ego.slice(f0, 1).row(0, named=True)
-    ego0 = EgoState(e0["x"], e0["y"], e0["heading"], e0["v_lon"], e0["a_lon"])
+    log, scene, ego0 = load_scenario(Path(logs_dir) / f"{row['log_name']}.db", Path(maps_dir),
+                                     f0, base.steps + base.horizon, dt)
     expert = trajectory_of(ego_plan(log, f0, base.steps), dt)
     log_agents = scene.window(0, base.steps).agents
     meta = {"scenario_id": row["window_id"], "scenario_type": typ, "log_name": row["log_name"],

@@ -84,14 +84,10 @@ def _set_metadata(path: Path, meta: dict[str, str]) -> None:
 
 
 def session(path: Path, threads: int = 1):
-    """An onnxruntime session with ``threads`` intra-op threads (1 is fastest for our graphs)."""
-    import onnxruntime as ort
+    """An onnxruntime session with ``threads`` intra-op threads (`export.scorer.onnx_session`)."""
+    from export.scorer import onnx_session
 
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    return onnx_session(path, threads)
 
 
 def parity(model: ScoringLogicNetwork, path: Path, inputs: list[np.ndarray]) -> float:

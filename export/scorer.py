@@ -35,18 +35,12 @@ class Scorer:
     """An exported ensemble (scorer.onnx) with its rules (rules.json) for explanations."""
 
     def __init__(self, model_dir: Path, threads: int = 1) -> None:
-        import onnxruntime as ort
-
         self.model_dir = Path(model_dir)
         path = self.model_dir / "scorer.onnx"
         if not path.exists():
             raise FileNotFoundError(f"{path}: no scorer.onnx (run `flora export` first)")
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        self._opts = opts
-        self._session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        self.threads = threads
+        self._session = onnx_session(path, threads)
         meta = self._session.get_modelmeta().custom_metadata_map
         self.metadata = dict(meta)
         self.scenario_type = meta.get("scenario_type", "")
@@ -105,13 +99,7 @@ class Scorer:
     def predicate_values(self, signals: np.ndarray) -> np.ndarray:
         """Predicate values of each member's θ: float32 [N, M, T, P]."""
         if self._predicates is None:
-            import onnxruntime as ort
-
-            self._predicates = ort.InferenceSession(
-                str(self.model_dir / "predicates.onnx"),
-                self._opts,
-                providers=["CPUExecutionProvider"],
-            )
+            self._predicates = onnx_session(self.model_dir / "predicates.onnx", self.threads)
         return self._predicates.run(["predicates"], {"signals": self.check(signals)})[0]
 
     def explain(self, signals: np.ndarray, members: bool = True) -> list[list[Violation]]:
@@ -138,6 +126,18 @@ class Scorer:
         for v in out:
             v.sort(key=lambda x: x.robustness)
         return out
+
+
+def onnx_session(path: Path, threads: int = 1):
+    """An onnxruntime CPU session with ``threads`` intra-op threads (1 is fastest for our small
+    graphs, and a planner owns its threads) and full graph optimisation."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
 
 
 def check_signals(
