@@ -16,6 +16,7 @@ Gates are softmax selections over learnable logits; negations are ``tanh(w)·x``
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -74,50 +75,101 @@ def prefix_soft_min_max(x: Tensor, h: float, hard: bool = False) -> tuple[Tensor
     """G and F of a **time-reversed** sequence: prefix soft-min and soft-max over t' ≤ t.
 
     The network flips time once at its input, so every "over t' ≥ t" of the paper becomes a
-    plain prefix scan (cumsum, no flips). With gradients, a fused autograd function computes
-    both with an analytic backward (two reverse scans of the incoming gradient), which saves
-    most of the memory traffic of autograd's own graph; without gradients (evaluation, ONNX
-    export) the same formulas run as plain ops.
+    plain prefix scan (cumsum, no flips). Training does not come through here: the temporal
+    layer's fused autograd functions below compute the same values with an analytic backward.
     """
     if hard:
         return torch.cummin(x, -1).values, torch.cummax(x, -1).values
-    if torch.is_grad_enabled() and x.requires_grad:
-        return _PrefixSoftMinMax.apply(x, h)
-    lo = x.amin(-1, keepdim=True)
-    hi = x.amax(-1, keepdim=True)
+    lo = x.amin(-1, keepdim=True).detach()
+    hi = x.amax(-1, keepdim=True).detach()
     e1, e2 = torch.exp(-h * (x - lo)), torch.exp(h * (x - hi))
     return (x * e1).cumsum(-1) / e1.cumsum(-1), (x * e2).cumsum(-1) / e2.cumsum(-1)
 
 
-class _PrefixSoftMinMax(torch.autograd.Function):
-    """y_t = Σ_{j≤t} x_j e_j / D_t, D_t = Σ_{j≤t} e_j, e = exp(∓h·x):
-    ∂y_t/∂x_j = e_j (1 ∓ h·x_j ± h·y_t) / D_t, so the input gradient is
-    e_j [(1 ∓ h·x_j)·A_j ± h·B_j] with A, B reverse cumsums of g/D and g·y/D."""
+def _rcumsum(a: Tensor) -> Tensor:
+    """Reverse cumulative sum over the last axis, Σ_{j ≥ t} a_j, as a matmul with a lower-
+    triangular ones matrix: measured 1.1–1.5 ms on [10, 32, 40, 80] against 6 ms for
+    flip → cumsum → flip (one thread)."""
+    return a @ _lower_ones(a.shape[-1], a.dtype, a.device)
+
+
+@functools.lru_cache(maxsize=8)
+def _lower_ones(n: int, dtype: torch.dtype, device: torch.device) -> Tensor:
+    return torch.tril(torch.ones(n, n, dtype=dtype, device=device))  # [j, t] = 1 where j ≥ t
+
+
+def _weights(x: Tensor, h: float) -> tuple[Tensor, Tensor]:
+    """e1 = exp(−h(x − min)), e2 = exp(h(x − max)) over the last axis: every exponent ≤ 0."""
+    lo, hi = x.amin(-1, keepdim=True), x.amax(-1, keepdim=True)
+    return torch.exp(torch.sub(x, lo).mul_(-h)), torch.exp(torch.sub(x, hi).mul_(h))
+
+
+class _TemporalScan(torch.autograd.Function):
+    """One sequence-to-sequence temporal layer, fused: y = w_G·G + w_F·F + w_id·x.
+
+    x [M, B, P, T] time-reversed, w [M, 1, P, 3] (softmaxed gate). With e = exp(∓h·x),
+    D_t = Σ_{j≤t} e_j and G_t = Σ_{j≤t} x_j e_j / D_t:  ∂G_t/∂x_j = e_j (1 − h·x_j + h·G_t) / D_t
+    (F: h → −h), so the input gradient is e_j [(1 ∓ h·x_j)·A_j ± h·B_j] with A, B reverse
+    cumsums of g_G/D and g_G·G/D. One function instead of autograd's graph of ~20 ops halves
+    the temporal layer's memory traffic in training (benchmarks/bench_training.py).
+    """
 
     @staticmethod
-    def forward(ctx, x: Tensor, h: float) -> tuple[Tensor, Tensor]:
-        lo = x.amin(-1, keepdim=True)
-        hi = x.amax(-1, keepdim=True)
-        e1, e2 = torch.exp(-h * (x - lo)), torch.exp(h * (x - hi))
+    def forward(ctx, x: Tensor, w: Tensor, h: float) -> Tensor:
+        e1, e2 = _weights(x, h)
         d1, d2 = e1.cumsum(-1), e2.cumsum(-1)
-        g = (x * e1).cumsum(-1) / d1
-        f = (x * e2).cumsum(-1) / d2
-        ctx.save_for_backward(x, e1, e2, d1, d2, g, f)
+        g = torch.mul(x, e1).cumsum(-1).div_(d1)  # G  [M, B, P, T]
+        f = torch.mul(x, e2).cumsum(-1).div_(d2)  # F
+        y = torch.mul(g, w[..., 0:1]).addcmul_(f, w[..., 1:2]).addcmul_(x, w[..., 2:3])
+        ctx.save_for_backward(x, w, e1, e2, d1, d2, g, f)
         ctx.h = h
-        return g, f
+        return y
 
     @staticmethod
-    def backward(ctx, grad_g: Tensor, grad_f: Tensor) -> tuple[Tensor, None]:
-        x, e1, e2, d1, d2, g, f = ctx.saved_tensors
+    def backward(ctx, gy: Tensor) -> tuple[Tensor, Tensor, None]:
+        x, w, e1, e2, d1, d2, g, f = ctx.saved_tensors
         h = ctx.h
+        gw = torch.stack([(gy * g).sum((1, 3)), (gy * f).sum((1, 3)), (gy * x).sum((1, 3))], -1)
+        q1 = torch.mul(gy, w[..., 0:1]).div_(d1)
+        q2 = torch.mul(gy, w[..., 1:2]).div_(d2)
+        a1, a2 = _rcumsum(q1), _rcumsum(q2)
+        b1, b2 = _rcumsum(q1.mul_(g)), _rcumsum(q2.mul_(f))
+        hx = x * h
+        gx = torch.rsub(hx, 1.0).mul_(a1).add_(b1, alpha=h).mul_(e1)
+        gx += hx.add_(1.0).mul_(a2).sub_(b2, alpha=h).mul_(e2)
+        return gx.addcmul_(gy, w[..., 2:3]), gw[:, None], None
 
-        def rcumsum(a: Tensor) -> Tensor:
-            return a.flip(-1).cumsum(-1).flip(-1)
 
-        q1, q2 = grad_g / d1, grad_f / d2
-        grad = e1 * ((1 - h * x) * rcumsum(q1) + h * rcumsum(q1 * g))
-        grad = grad + e2 * ((1 + h * x) * rcumsum(q2) - h * rcumsum(q2 * f))
-        return grad, None
+class _TemporalReduce(torch.autograd.Function):
+    """The last temporal layer, fused: y = w_G·G(all t) + w_F·F(all t) + w_id·x(t = 0).
+
+    x [M, B, P, T] time-reversed (index T−1 is t = 0), w [M, 1, P, 3] → y [M, B, P];
+    ∂G/∂x_j = e_j (1 − h·x_j + h·G) / D (F: h → −h).
+    """
+
+    @staticmethod
+    def forward(ctx, x: Tensor, w: Tensor, h: float) -> Tensor:
+        e1, e2 = _weights(x, h)
+        d1, d2 = e1.sum(-1), e2.sum(-1)
+        g = (x * e1).sum(-1).div_(d1)  # [M, B, P]
+        f = (x * e2).sum(-1).div_(d2)
+        y = g * w[..., 0] + f * w[..., 1] + x[..., -1] * w[..., 2]
+        ctx.save_for_backward(x, w, e1, e2, d1, d2, g, f)
+        ctx.h = h
+        return y
+
+    @staticmethod
+    def backward(ctx, gy: Tensor) -> tuple[Tensor, Tensor, None]:
+        x, w, e1, e2, d1, d2, g, f = ctx.saved_tensors
+        h = ctx.h
+        gw = torch.stack([gy * g, gy * f, gy * x[..., -1]], -1).sum(1, keepdim=True)
+        c1 = (gy * w[..., 0] / d1)[..., None]
+        c2 = (gy * w[..., 1] / d2)[..., None]
+        hx = x * h
+        gx = torch.rsub(hx, 1.0).add_((h * g)[..., None]).mul_(e1).mul_(c1)
+        gx += hx.add_(1.0).sub_((h * f)[..., None]).mul_(e2).mul_(c2)
+        gx[..., -1] += gy * w[..., 2]
+        return gx, gw, None
 
 
 # ------------------------------------------------------------------------------ layers
@@ -139,6 +191,9 @@ class TemporalLayer(nn.Module):
         g = self.gate.softmax(-1)[:, None, :, :]  # [M, 1, P, 3]
         if hard:  # crisp: the selected operator only
             g = nn.functional.one_hot(self.gate.argmax(-1), 3).to(x.dtype)[:, None]
+        if torch.is_grad_enabled() and not hard:  # training: fused forward + analytic backward
+            fused = _TemporalReduce if self.last else _TemporalScan
+            return fused.apply(x, g, h)
         if self.last:
             always = soft_min(x, -1, h, hard)  # [M, B, P]
             eventually = soft_max(x, -1, h, hard)
@@ -183,8 +238,12 @@ def _gated(a: Tensor, b: Tensor, logits: Tensor, h: float, hard: bool) -> Tensor
         return torch.where(
             logits[..., 0] >= logits[..., 1], torch.minimum(a, b), torch.maximum(a, b)
         )
+    # soft-min2 = a·s + b·(1 − s) and soft-max2 = a·(1 − s) + b·s share s = σ(h(b − a)), so
+    # w∧·min + w∨·max = b + (a − b)·u with u = w∨ + (w∧ − w∨)·s: one sigmoid, five ops
     w = logits.softmax(-1)
-    return w[..., 0] * soft_min2(a, b, h) + w[..., 1] * soft_max2(a, b, h)
+    d = a - b
+    u = torch.sigmoid(d * -h).mul(w[..., 0] - w[..., 1]).add(w[..., 1])
+    return torch.addcmul(b, d, u)
 
 
 class Aggregation(nn.Module):

@@ -3,6 +3,7 @@ the paper's Fig.-2 example."""
 
 from __future__ import annotations
 
+import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -134,16 +135,33 @@ def test_beta_step_raises_and_weights_up_to_w_max() -> None:
         )
 
 
-def test_fused_prefix_scan_gradient_matches_autograd_and_reversal() -> None:
+def test_prefix_scan_is_the_suffix_scan_of_the_reversed_sequence() -> None:
     from training.sln import prefix_soft_min_max
 
     gen = torch.Generator().manual_seed(3)
-    x = (torch.rand(2, 3, 17, generator=gen, dtype=torch.float64) * 2 - 1).requires_grad_()
-    torch.autograd.gradcheck(lambda v: prefix_soft_min_max(v, 7.0), (x,))
+    x = torch.rand(2, 3, 17, generator=gen, dtype=torch.float64) * 2 - 1
     g, f = prefix_soft_min_max(x, 7.0)
-    rev = x.detach().flip(-1)
+    rev = x.flip(-1)
     assert torch.allclose(g, suffix_soft_min(rev, 7.0).flip(-1))
     assert torch.allclose(f, suffix_soft_max(rev, 7.0).flip(-1))
-    with torch.no_grad():  # the plain path (evaluation, export) computes the same
-        g2, f2 = prefix_soft_min_max(x, 7.0)
-    assert torch.allclose(g, g2) and torch.allclose(f, f2)
+
+
+@pytest.mark.parametrize("last", [False, True])
+def test_fused_temporal_layer_matches_the_plain_ops_in_value_and_gradient(last) -> None:
+    """Training runs the temporal layers as fused autograd functions with analytic backward;
+    evaluation and ONNX export run the plain ops. Both must agree, and the analytic gradient
+    w.r.t. the input and the gate must match finite differences (gradcheck, float64)."""
+    from training.sln import TemporalLayer, _TemporalReduce, _TemporalScan
+
+    gen = torch.Generator().manual_seed(5)
+    layer = TemporalLayer(2, 4, last=last).double()
+    with torch.no_grad():
+        layer.gate.copy_(torch.randn(2, 4, 3, generator=gen))
+    x = (torch.rand(2, 3, 4, 11, generator=gen, dtype=torch.float64) * 2 - 1).requires_grad_()
+    fused = layer(x, 7.0)  # grad enabled: the fused path
+    with torch.no_grad():
+        plain = layer(x, 7.0)
+    assert torch.allclose(fused, plain, atol=1e-12)
+    w = layer.gate.detach().softmax(-1)[:, None].requires_grad_()
+    fn = _TemporalReduce if last else _TemporalScan
+    torch.autograd.gradcheck(lambda a, b: fn.apply(a, b, 7.0), (x, w))

@@ -104,8 +104,11 @@ def test_short_training_raises_val_score_gives_auroc_above_half_and_is_determini
         assert ka == kb and torch.equal(va, vb), ka  # same seed → identical weights
     regularised = train(_cfg(), data, torch.device("cpu"))
     assert regularised["history"][regularised["best_epoch"]]["auroc"] > 0.5
-    c = train(_cfg(**{"training.alpha": 0.0, "training.beta": 0.0, "training.seed": 7}), data,
-              torch.device("cpu"))
+    c = train(
+        _cfg(**{"training.alpha": 0.0, "training.beta": 0.0, "training.seed": 7}),
+        data,
+        torch.device("cpu"),
+    )
     assert any(
         not torch.equal(va, vc)
         for va, vc in zip(
