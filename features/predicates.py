@@ -901,7 +901,20 @@ class PredicateLayer(nn.Module):
         }
 
     def forward(self, signals: Tensor) -> Tensor:
-        batch, steps, n_sig = signals.shape
+        """[B, T, S] → [B, T, P] (or [M, B, T, P] with members)."""
+        out = self._rows(signals)  # [M, P, R]
+        out = torch.tanh(out.transpose(1, 2).contiguous())  # [M, R, P]
+        out = out.unflatten(1, signals.shape[:2])  # [M, B, T, P]
+        return out if self.members is not None else out[0]
+
+    def predicate_major(self, signals: Tensor) -> Tensor:
+        """[B, T, S] → [M, P, B, T] (M = 1 without members): the internal layout, no transpose
+        (what the network's temporal scans want: time last)."""
+        return torch.tanh(self._rows(signals)).unflatten(2, signals.shape[:2])
+
+    def _rows(self, signals: Tensor) -> Tensor:
+        """[B, T, S] → pre-tanh predicate values [M, P, R = B·T]."""
+        _, _, n_sig = signals.shape
         s = signals.reshape(-1, n_sig).T  # [S, R] (a view)
         s = torch.cat([s, s.index_select(0, self.abs_channels).abs()], 0)  # [S + S_abs, R]
         theta = self.theta
@@ -927,6 +940,4 @@ class PredicateLayer(nn.Module):
             clauses = self._reduce("clause", terms, "min")  # [M, C, R]
             special = self._reduce("pred", clauses, "max")  # [M, P_general, R]
             out = out.index_copy(1, self.special_pos, special)  # [M, P, R]
-        out = torch.tanh(out.transpose(1, 2).contiguous())  # [M, R, P]
-        out = out.unflatten(1, (batch, steps))  # [M, B, T, P]
-        return out if self.members is not None else out[0]
+        return out

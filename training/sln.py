@@ -16,7 +16,6 @@ Gates are softmax selections over learnable logits; negations are ``tanh(w)·x``
 
 from __future__ import annotations
 
-import functools
 import math
 
 import torch
@@ -54,72 +53,66 @@ def suffix_soft_min(x: Tensor, h: float, hard: bool = False) -> Tensor:
 
     Two reverse cumulative sums: Σ x·e^{−h(x − m)} / Σ e^{−h(x − m)} over t' ≥ t, where m is the
     sequence minimum, so every exponent is ≤ 0 (no overflow; with x ∈ [−1, 1] and h ≤ 40 the
-    smallest term e^{−80} ≈ 1.8e−35 stays above float32's normal range). CumSum with reverse
-    exports to ONNX; torch.cummin does not, so hard mode (exact suffix min) is for rules/tests.
+    smallest term e^{−80} ≈ 1.8e−35 stays above float32's normal range). The reverse cumsums are
+    matmuls with a constant triangular matrix (`_rcumsum`), which export to ONNX as MatMul;
+    torch.cummin does not export, so hard mode (exact suffix min) is for rules/tests.
     """
     if hard:
         return torch.flip(torch.cummin(torch.flip(x, [-1]), dim=-1).values, [-1])
-    m = x.amin(-1, keepdim=True).detach()
-    e = torch.exp(-h * (x - m))
-    num = torch.flip(torch.cumsum(torch.flip(x * e, [-1]), -1), [-1])
-    den = torch.flip(torch.cumsum(torch.flip(e, [-1]), -1), [-1])
-    return num / den
+    return suffix_soft_min_max(x, h)[0]
 
 
 def suffix_soft_max(x: Tensor, h: float, hard: bool = False) -> Tensor:
     """F along the last (time) axis: soft-max over t' ≥ t."""
-    return -suffix_soft_min(-x, h, hard)
-
-
-def prefix_soft_min_max(x: Tensor, h: float, hard: bool = False) -> tuple[Tensor, Tensor]:
-    """G and F of a **time-reversed** sequence: prefix soft-min and soft-max over t' ≤ t.
-
-    The network flips time once at its input, so every "over t' ≥ t" of the paper becomes a
-    plain prefix scan (cumsum, no flips). Training does not come through here: the temporal
-    layer's fused autograd functions below compute the same values with an analytic backward.
-    """
     if hard:
-        return torch.cummin(x, -1).values, torch.cummax(x, -1).values
-    lo = x.amin(-1, keepdim=True).detach()
-    hi = x.amax(-1, keepdim=True).detach()
-    e1, e2 = torch.exp(-h * (x - lo)), torch.exp(h * (x - hi))
-    return (x * e1).cumsum(-1) / e1.cumsum(-1), (x * e2).cumsum(-1) / e2.cumsum(-1)
+        return torch.flip(torch.cummax(torch.flip(x, [-1]), dim=-1).values, [-1])
+    return suffix_soft_min_max(x, h)[1]
+
+
+def suffix_soft_min_max(x: Tensor, h: float) -> tuple[Tensor, Tensor]:
+    """(G, F) along the last axis together: soft-min and soft-max over t' ≥ t.
+
+    Plain ops (evaluation, ONNX export); training runs the temporal layer's fused autograd
+    functions below, which compute the same values with an analytic backward.
+    """
+    e1, e2 = _weights(x.detach(), h, x)
+    return _rcumsum(x * e1) / _rcumsum(e1), _rcumsum(x * e2) / _rcumsum(e2)
 
 
 def _rcumsum(a: Tensor) -> Tensor:
     """Reverse cumulative sum over the last axis, Σ_{j ≥ t} a_j, as a matmul with a lower-
-    triangular ones matrix: measured 1.1–1.5 ms on [10, 32, 40, 80] against 6 ms for
-    flip → cumsum → flip (one thread)."""
-    return a @ _lower_ones(a.shape[-1], a.dtype, a.device)
+    triangular ones matrix. One thread, [10, 32, 40, 80]: 1.1–1.5 ms against 6 ms for
+    flip → cumsum → flip in torch; [10, 15, 83, 80] in onnxruntime: MatMul 1.2 ms, CumSum
+    2.4 ms."""
+    n = a.shape[-1]  # built per call (~10 µs; a cached tensor would leak out of ONNX tracing)
+    return a @ torch.tril(torch.ones(n, n, dtype=a.dtype, device=a.device))  # [j, t]: j ≥ t
 
 
-@functools.lru_cache(maxsize=8)
-def _lower_ones(n: int, dtype: torch.dtype, device: torch.device) -> Tensor:
-    return torch.tril(torch.ones(n, n, dtype=dtype, device=device))  # [j, t] = 1 where j ≥ t
-
-
-def _weights(x: Tensor, h: float) -> tuple[Tensor, Tensor]:
-    """e1 = exp(−h(x − min)), e2 = exp(h(x − max)) over the last axis: every exponent ≤ 0."""
-    lo, hi = x.amin(-1, keepdim=True), x.amax(-1, keepdim=True)
+def _weights(shift_from: Tensor, h: float, x: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    """e1 = exp(−h(x − min)), e2 = exp(h(x − max)) over the last axis: every exponent ≤ 0.
+    The min/max come from ``shift_from`` (a detached copy of x in the plain path: the softmax
+    is shift-invariant, so the shift carries no gradient)."""
+    x = shift_from if x is None else x
+    lo, hi = shift_from.amin(-1, keepdim=True), shift_from.amax(-1, keepdim=True)
     return torch.exp(torch.sub(x, lo).mul_(-h)), torch.exp(torch.sub(x, hi).mul_(h))
 
 
 class _TemporalScan(torch.autograd.Function):
     """One sequence-to-sequence temporal layer, fused: y = w_G·G + w_F·F + w_id·x.
 
-    x [M, B, P, T] time-reversed, w [M, 1, P, 3] (softmaxed gate). With e = exp(∓h·x),
-    D_t = Σ_{j≤t} e_j and G_t = Σ_{j≤t} x_j e_j / D_t:  ∂G_t/∂x_j = e_j (1 − h·x_j + h·G_t) / D_t
-    (F: h → −h), so the input gradient is e_j [(1 ∓ h·x_j)·A_j ± h·B_j] with A, B reverse
-    cumsums of g_G/D and g_G·G/D. One function instead of autograd's graph of ~20 ops halves
-    the temporal layer's memory traffic in training (benchmarks/bench_training.py).
+    x [M, P, B, T], w [M, P, 1, 3] (the softmaxed gate). With e = exp(−h·x) (shifted),
+    D_t = Σ_{j≥t} e_j and G_t = Σ_{j≥t} x_j e_j / D_t:  ∂G_t/∂x_j = e_j (1 − h·x_j + h·G_t) / D_t
+    for j ≥ t (F: h → −h), so the input gradient is e_j [(1 ∓ h·x_j)·A_j ± h·B_j] with A, B the
+    prefix cumsums of g_G/D and g_G·G/D. One function instead of autograd's graph of ~20 ops
+    cuts the temporal layer's memory traffic in training (benchmarks/bench_training.py).
     """
 
     @staticmethod
     def forward(ctx, x: Tensor, w: Tensor, h: float) -> Tensor:
         e1, e2 = _weights(x, h)
-        d1, d2 = e1.cumsum(-1), e2.cumsum(-1)
-        g = torch.mul(x, e1).cumsum(-1).div_(d1)  # G  [M, B, P, T]
-        f = torch.mul(x, e2).cumsum(-1).div_(d2)  # F
+        d1, d2 = _rcumsum(e1), _rcumsum(e2)
+        g = _rcumsum(torch.mul(x, e1)).div_(d1)  # G  [M, P, B, T]
+        f = _rcumsum(torch.mul(x, e2)).div_(d2)  # F
         y = torch.mul(g, w[..., 0:1]).addcmul_(f, w[..., 1:2]).addcmul_(x, w[..., 2:3])
         ctx.save_for_backward(x, w, e1, e2, d1, d2, g, f)
         ctx.h = h
@@ -129,31 +122,31 @@ class _TemporalScan(torch.autograd.Function):
     def backward(ctx, gy: Tensor) -> tuple[Tensor, Tensor, None]:
         x, w, e1, e2, d1, d2, g, f = ctx.saved_tensors
         h = ctx.h
-        gw = torch.stack([(gy * g).sum((1, 3)), (gy * f).sum((1, 3)), (gy * x).sum((1, 3))], -1)
+        gw = torch.stack([(gy * g).sum((2, 3)), (gy * f).sum((2, 3)), (gy * x).sum((2, 3))], -1)
         q1 = torch.mul(gy, w[..., 0:1]).div_(d1)
         q2 = torch.mul(gy, w[..., 1:2]).div_(d2)
-        a1, a2 = _rcumsum(q1), _rcumsum(q2)
-        b1, b2 = _rcumsum(q1.mul_(g)), _rcumsum(q2.mul_(f))
+        a1, a2 = q1.cumsum(-1), q2.cumsum(-1)
+        b1, b2 = q1.mul_(g).cumsum(-1), q2.mul_(f).cumsum(-1)
         hx = x * h
         gx = torch.rsub(hx, 1.0).mul_(a1).add_(b1, alpha=h).mul_(e1)
         gx += hx.add_(1.0).mul_(a2).sub_(b2, alpha=h).mul_(e2)
-        return gx.addcmul_(gy, w[..., 2:3]), gw[:, None], None
+        return gx.addcmul_(gy, w[..., 2:3]), gw[:, :, None], None
 
 
 class _TemporalReduce(torch.autograd.Function):
     """The last temporal layer, fused: y = w_G·G(all t) + w_F·F(all t) + w_id·x(t = 0).
 
-    x [M, B, P, T] time-reversed (index T−1 is t = 0), w [M, 1, P, 3] → y [M, B, P];
-    ∂G/∂x_j = e_j (1 − h·x_j + h·G) / D (F: h → −h).
+    x [M, P, B, T], w [M, P, 1, 3] → y [M, P, B]; ∂G/∂x_j = e_j (1 − h·x_j + h·G) / D
+    (F: h → −h).
     """
 
     @staticmethod
     def forward(ctx, x: Tensor, w: Tensor, h: float) -> Tensor:
         e1, e2 = _weights(x, h)
         d1, d2 = e1.sum(-1), e2.sum(-1)
-        g = (x * e1).sum(-1).div_(d1)  # [M, B, P]
+        g = (x * e1).sum(-1).div_(d1)  # [M, P, B]
         f = (x * e2).sum(-1).div_(d2)
-        y = g * w[..., 0] + f * w[..., 1] + x[..., -1] * w[..., 2]
+        y = g * w[..., 0] + f * w[..., 1] + x[..., 0] * w[..., 2]
         ctx.save_for_backward(x, w, e1, e2, d1, d2, g, f)
         ctx.h = h
         return y
@@ -162,13 +155,13 @@ class _TemporalReduce(torch.autograd.Function):
     def backward(ctx, gy: Tensor) -> tuple[Tensor, Tensor, None]:
         x, w, e1, e2, d1, d2, g, f = ctx.saved_tensors
         h = ctx.h
-        gw = torch.stack([gy * g, gy * f, gy * x[..., -1]], -1).sum(1, keepdim=True)
+        gw = torch.stack([gy * g, gy * f, gy * x[..., 0]], -1).sum(2, keepdim=True)
         c1 = (gy * w[..., 0] / d1)[..., None]
         c2 = (gy * w[..., 1] / d2)[..., None]
         hx = x * h
         gx = torch.rsub(hx, 1.0).add_((h * g)[..., None]).mul_(e1).mul_(c1)
         gx += hx.add_(1.0).sub_((h * f)[..., None]).mul_(e2).mul_(c2)
-        gx[..., -1] += gy * w[..., 2]
+        gx[..., 0] += gy * w[..., 2]
         return gx, gw, None
 
 
@@ -187,19 +180,22 @@ class TemporalLayer(nn.Module):
         self.gate = nn.Parameter(torch.zeros(members, predicates, 3))  # logits: G, F, id
 
     def forward(self, x: Tensor, h: float, hard: bool = False) -> Tensor:
-        # x: [M, B, P, T], time REVERSED (index T−1 is t = 0): "t' ≥ t" is a prefix
-        g = self.gate.softmax(-1)[:, None, :, :]  # [M, 1, P, 3]
+        # x: [M, P, B, T] (time last, natural order: index 0 is t = 0)
+        g = self.gate.softmax(-1)[:, :, None, :]  # [M, P, 1, 3]
         if hard:  # crisp: the selected operator only
-            g = nn.functional.one_hot(self.gate.argmax(-1), 3).to(x.dtype)[:, None]
+            g = nn.functional.one_hot(self.gate.argmax(-1), 3).to(x.dtype)[:, :, None]
         if torch.is_grad_enabled() and not hard:  # training: fused forward + analytic backward
             fused = _TemporalReduce if self.last else _TemporalScan
             return fused.apply(x, g, h)
         if self.last:
-            always = soft_min(x, -1, h, hard)  # [M, B, P]
+            always = soft_min(x, -1, h, hard)  # [M, P, B]
             eventually = soft_max(x, -1, h, hard)
-            now = x[..., -1]  # t = 0
+            now = x[..., 0]  # t = 0
             return g[..., 0] * always + g[..., 1] * eventually + g[..., 2] * now
-        always, eventually = prefix_soft_min_max(x, h, hard)  # [M, B, P, T]
+        if hard:
+            always, eventually = suffix_soft_min(x, h, True), suffix_soft_max(x, h, True)
+        else:
+            always, eventually = suffix_soft_min_max(x, h)  # [M, P, B, T]
         return g[..., 0:1] * always + g[..., 1:2] * eventually + g[..., 2:3] * x
 
 
@@ -333,15 +329,21 @@ class ScoringLogicNetwork(nn.Module):
 
     def member_scores(self, signals: Tensor, hard: bool = False) -> Tensor:
         """[M, B] scores of each member."""
-        return self.logic(self.predicates(signals), hard)  # predicates: [M, B, T, P]
+        rows = getattr(self.predicates, "predicate_major", None)
+        if rows is None:  # any [B, T, S] → [M, B, T, P] module (tests use stand-ins)
+            return self.logic(self.predicates(signals), hard)
+        return self._logic(rows(signals), hard)  # [M, P, B, T]: no transpose
 
     def logic(self, x: Tensor, hard: bool = False) -> Tensor:
         """The formula part: predicate values [M, B, T, P] → member scores [M, B]."""
+        return self._logic(x.permute(0, 3, 1, 2).contiguous(), hard)
+
+    def _logic(self, x: Tensor, hard: bool) -> Tensor:
+        # x: [M, P, B, T], the predicate layer's own layout (time last for the scans)
         h = self.hardness
-        x = x.transpose(-1, -2).flip(-1).contiguous()  # [M, B, P, T], time reversed once
         for layer in self.temporal:
-            x = layer(x, h, hard)  # [M, B, P, T] … last: [M, B, P]
-        c = self.propositional(x, h, hard)  # [M, B, C]
+            x = layer(x, h, hard)  # [M, P, B, T] … last: [M, P, B]
+        c = self.propositional(x.transpose(1, 2), h, hard)  # [M, B, P] → [M, B, C]
         return self.aggregate(c, h, hard)  # [M, B]
 
     def forward(self, signals: Tensor, hard: bool = False) -> tuple[Tensor, Tensor]:

@@ -135,15 +135,15 @@ def test_beta_step_raises_and_weights_up_to_w_max() -> None:
         )
 
 
-def test_prefix_scan_is_the_suffix_scan_of_the_reversed_sequence() -> None:
-    from training.sln import prefix_soft_min_max
+def test_plain_scan_has_autograd_gradients_and_f_is_g_of_the_negation() -> None:
+    from training.sln import suffix_soft_min_max
 
     gen = torch.Generator().manual_seed(3)
-    x = torch.rand(2, 3, 17, generator=gen, dtype=torch.float64) * 2 - 1
-    g, f = prefix_soft_min_max(x, 7.0)
-    rev = x.flip(-1)
-    assert torch.allclose(g, suffix_soft_min(rev, 7.0).flip(-1))
-    assert torch.allclose(f, suffix_soft_max(rev, 7.0).flip(-1))
+    x = (torch.rand(2, 3, 17, generator=gen, dtype=torch.float64) * 2 - 1).requires_grad_()
+    torch.autograd.gradcheck(lambda v: suffix_soft_min_max(v, 7.0), (x,))
+    g, f = suffix_soft_min_max(x, 7.0)
+    assert torch.allclose(f, -suffix_soft_min_max(-x, 7.0)[0])  # F = ¬G¬
+    assert (g <= f + 1e-12).all()
 
 
 @pytest.mark.parametrize("last", [False, True])
@@ -157,11 +157,11 @@ def test_fused_temporal_layer_matches_the_plain_ops_in_value_and_gradient(last) 
     layer = TemporalLayer(2, 4, last=last).double()
     with torch.no_grad():
         layer.gate.copy_(torch.randn(2, 4, 3, generator=gen))
-    x = (torch.rand(2, 3, 4, 11, generator=gen, dtype=torch.float64) * 2 - 1).requires_grad_()
+    x = (torch.rand(2, 4, 3, 11, generator=gen, dtype=torch.float64) * 2 - 1).requires_grad_()
     fused = layer(x, 7.0)  # grad enabled: the fused path
     with torch.no_grad():
         plain = layer(x, 7.0)
     assert torch.allclose(fused, plain, atol=1e-12)
-    w = layer.gate.detach().softmax(-1)[:, None].requires_grad_()
+    w = layer.gate.detach().softmax(-1)[:, :, None].requires_grad_()  # [M, P, 1, 3]
     fn = _TemporalReduce if last else _TemporalScan
     torch.autograd.gradcheck(lambda a, b: fn.apply(a, b, 7.0), (x, w))
