@@ -20,6 +20,7 @@ same inputs give byte-identical files. A bad log is reported and skipped.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
@@ -79,8 +80,23 @@ def parquet_schema(window_steps: int) -> pa.Schema:
     )
 
 
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """sha256 of the source of the packages that decide a window's content (etl/, features/):
+    part of every log's marker, so a re-run after a code change redoes the logs instead of
+    keeping parts that the old code wrote."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent
+    for package in ("etl", "features"):
+        for src in sorted((root / package).rglob("*.py")):
+            h.update(src.relative_to(root).as_posix().encode())
+            h.update(src.read_bytes())
+    return h.hexdigest()
+
+
 def _fingerprint(db: Path, cfg: FloraConfig) -> str:
     h = hashlib.sha256()
+    h.update(code_fingerprint().encode())
     with open(db, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)

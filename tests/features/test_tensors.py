@@ -156,3 +156,23 @@ def test_bad_log_and_missing_map_are_skipped_with_reasons(
     assert "not an SQLite database" in skipped["broken"] and "broken.db" in skipped["broken"]
     assert missing in skipped[good[1].stem]
     assert set(manifest["logs"]) == {good[0].stem}
+
+
+def test_a_code_change_redoes_every_log(etl_out, synth_dir: Path, cfg, tmp_path: Path,
+                                        monkeypatch) -> None:
+    """The markers carry a hash of etl/ and features/: parts written by older code are redone,
+    not reused (the DVC stage re-runs on a code change, and must not keep stale windows)."""
+    import shutil
+
+    from features import tensors
+
+    out, _ = etl_out
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    before = {m.name: json.loads(m.read_text())["fingerprint"] for m in (copy / "_logs").glob("*")}
+    monkeypatch.setattr(tensors, "code_fingerprint", lambda: "other code")
+    run(cfg, logs_dir=synth_dir / "logs", maps_dir=synth_dir / "maps", out_dir=copy, workers=1,
+        progress=False)
+    after = {m.name: json.loads(m.read_text())["fingerprint"] for m in (copy / "_logs").glob("*")}
+    assert after.keys() == before.keys() and all(after[k] != before[k] for k in before)
+    assert _digests(copy) == _digests(out)  # the same code in fact: the same bytes
