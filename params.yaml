@@ -105,8 +105,11 @@ training:
   beta: 1.0e-1                 # w∧ ← min(w∧ + β, w_max) after every step. β/lr = 10 as in DESIGN (1e-3 / 1e-4):
                                # at β = lr Adam's ∨-logit growth cancels β and 80–100 % of members were trivial (measured)
   w_max: 2.0                   # cap of the ∧ gate logit
-  max_epochs: 12
+  max_epochs: 20               # with patience 10 the stop can act; at 12 most types still improved at the last epoch
   patience: 10                 # early stop: epochs without a better val loss
+  select: val_auroc            # keep the epoch with the best val AUROC (demos vs perturbed val plans), or val_loss:
+                               # α/β lower the score on purpose, so the best val loss tends to be an early, looser epoch
+                               # (change_lane: epoch 0, AUROC 0.50, against 0.69 at epoch 8; measured)
   max_train_windows: 500       # per type (a seeded subset): keeps the default `dvc repro` ≤ 15 min on 2 cores
   max_eval_windows: 250        # val windows (and up to 2× as many negatives) scored each epoch
   theta_jitter: 0.05           # members start from θ_init ± 5 % of the range (own seeds)

@@ -1069,7 +1069,7 @@ def describe(
 
 # ------------------------------------------------------------------------------ fidelity
 @_no_grad
-def fidelity(model: Any, signals: Any, batch: int = 512) -> dict[str, Any]:
+def fidelity(model: Any, signals: Any, batch: int = 64) -> dict[str, Any]:
     """Crisp (hard) vs soft network on windows ``signals`` [N, T, S]: per member and for the
     ensemble, the fraction of windows where the signs agree and the mean |soft − crisp|."""
     import torch

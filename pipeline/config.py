@@ -119,6 +119,9 @@ class TrainingConfig(_Section):
     w_max: float = Field(2.0, description="cap of the ∧ gate logit")
     max_epochs: int = Field(12, ge=1)
     patience: int = Field(10, ge=1, description="early stop: epochs without a better val loss")
+    select: Literal["val_auroc", "val_loss"] = Field(
+        "val_auroc", description="which epoch's model is kept: best val AUROC or best val loss"
+    )
     max_train_windows: int | None = Field(500, ge=1, description="per type (None = all)")
     max_eval_windows: int | None = Field(
         250, ge=1, description="val windows (and 2× negatives) scored each epoch (None = all)"

@@ -64,7 +64,7 @@ def run(
             result = train(c, data, dev)
             best = result["history"][result["best_epoch"]]
             rec = {
-                "epochs_to_converge": result["best_epoch"] + 1,
+                "epochs_to_converge": result["loss_epoch"] + 1,
                 "epochs": len(result["history"]),
                 "trivial_fraction": best["trivial_fraction"],
                 "val_score": best["val_score"],

@@ -83,9 +83,10 @@ def auroc(pos: np.ndarray, neg: np.ndarray) -> float:
 
 @torch.no_grad()
 def score(
-    model: ScoringLogicNetwork, x: torch.Tensor, batch: int = 512, hard: bool = False
+    model: ScoringLogicNetwork, x: torch.Tensor, batch: int = 64, hard: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Ensemble [W] and member [W, M] scores, evaluated in batches."""
+    """Ensemble [W] and member [W, M] scores, evaluated in batches (64: the [M, P, B, T]
+    intermediates stay cache-sized; 2.5× faster per window than 512, measured at P = 50)."""
     model.eval()
     outs, members = [], []
     for i in range(0, len(x), batch):
@@ -157,15 +158,17 @@ def load_data(
 
 
 def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> dict:
-    """Algorithm 1. Returns the history and the best model state (val loss)."""
+    """Algorithm 1. Returns the model at the selected epoch (``training.select``), the history,
+    ``best_epoch`` (the selected one) and ``loss_epoch`` (the best val loss: what the early stop
+    and "epochs to converge" go by)."""
     t = cfg.training
     torch.manual_seed(t.seed)
     model = build_model(cfg, data.names).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=t.lr)
     gen = torch.Generator().manual_seed(t.seed)
     history: list[dict] = []
-    best = {"val_loss": float("inf"), "epoch": -1, "state": None}
-    stale = 0
+    best = {"key": -float("inf"), "epoch": -1, "state": None}
+    best_loss, loss_epoch, stale = float("inf"), 0, 0
     steps = data.train.shape[1]
     for epoch in range(t.max_epochs):
         model.train()
@@ -204,19 +207,21 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
         history.append(row)
         if on_epoch is not None:
             on_epoch(row)
-        if val_loss < best["val_loss"] - 1e-6 or best["state"] is None:
-            best = {
-                "val_loss": val_loss,
-                "epoch": epoch,
-                "state": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
-            }
-            stale = 0
+        key = row["auroc"] if t.select == "val_auroc" else -val_loss
+        if not np.isfinite(key):  # no negatives (AUROC undefined) or no val windows
+            key = -val_loss if np.isfinite(val_loss) else -float(epoch)
+        if key > best["key"] + 1e-6 or best["state"] is None:
+            state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+            best = {"key": key, "epoch": epoch, "state": state}
+        if val_loss < best_loss - 1e-6:
+            best_loss, loss_epoch, stale = val_loss, epoch, 0
         else:
             stale += 1
             if stale >= t.patience:
                 break
     model.load_state_dict(best["state"])
-    return {"model": model, "history": history, "best_epoch": best["epoch"]}
+    return {"model": model, "history": history, "best_epoch": best["epoch"],
+            "loss_epoch": loss_epoch}
 
 
 def save_checkpoint(
@@ -322,6 +327,8 @@ def run(
         "w_max": t.w_max,
         "aggregation": t.aggregation,
         "seed": t.seed,
+        "select": t.select,
+        "max_epochs": t.max_epochs,
         "predicates": ",".join(data.names),
         "num_predicates": len(data.names),
         "train_windows": len(data.train),
@@ -366,7 +373,8 @@ def run(
             "mlflow_run_id": run_id,
             "epochs": len(history),
             "best_epoch": result["best_epoch"],
-            "epochs_to_converge": result["best_epoch"] + 1,
+            "selected_by": t.select,
+            "epochs_to_converge": result["loss_epoch"] + 1,
             "val_score": best["val_score"],
             "train_score": best["train_score"],
             "auroc": best["auroc"],

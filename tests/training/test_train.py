@@ -94,7 +94,9 @@ def test_short_training_raises_val_score_gives_auroc_above_half_and_is_determini
     a = train(cfg, data, torch.device("cpu"))
     b = train(cfg, data, torch.device("cpu"))
     hist = a["history"]
-    assert hist[a["best_epoch"]]["val_score"] > hist[0]["val_score"] or a["best_epoch"] == 0
+    assert hist[a["loss_epoch"]]["val_score"] > hist[0]["val_score"] or a["loss_epoch"] == 0
+    aurocs = [h["auroc"] for h in hist]  # the default keeps the epoch of the best val AUROC
+    assert aurocs[a["best_epoch"]] >= max(aurocs) - 1e-6
     assert max(h["val_score"] for h in hist) > hist[0]["val_score"] - 1e-9
     assert hist[-1]["train_score"] > hist[0]["train_score"]
     assert hist[a["best_epoch"]]["auroc"] > 0.5
@@ -104,6 +106,8 @@ def test_short_training_raises_val_score_gives_auroc_above_half_and_is_determini
         assert ka == kb and torch.equal(va, vb), ka  # same seed → identical weights
     regularised = train(_cfg(), data, torch.device("cpu"))
     assert regularised["history"][regularised["best_epoch"]]["auroc"] > 0.5
+    by_loss = train(_cfg(**{"training.select": "val_loss"}), data, torch.device("cpu"))
+    assert by_loss["best_epoch"] == by_loss["loss_epoch"] == regularised["loss_epoch"]
     c = train(
         _cfg(**{"training.alpha": 0.0, "training.beta": 0.0, "training.seed": 7}),
         data,
