@@ -104,7 +104,9 @@ training:
   alpha: 1.0e-3                # θ ← θ − α·sign(∂J/∂θ) after every step (tightening). α/lr = 0.1 as in DESIGN (1e-5 / 1e-4)
   beta: 1.0e-1                 # w∧ ← min(w∧ + β, w_max) after every step. β/lr = 10 as in DESIGN (1e-3 / 1e-4):
                                # at β = lr Adam's ∨-logit growth cancels β and 80–100 % of members were trivial (measured)
-  w_max: 2.0                   # cap of the ∧ gate logit
+  w_max: 5.0                   # cap of the ∧ gate logit. 2.0 vs 5.0, 20 epochs, 9 types, selected by val AUROC (measured):
+                               # mean AUROC 0.918 vs 0.934, trivial members up to 50 % vs 0 %, crisp/soft fidelity 0.46 vs 0.70;
+                               # at 2.0 Adam's ∨ growth outruns β after ~12 epochs and members drift to ⊤
   max_epochs: 20               # with patience 10 the stop can act; at 12 most types still improved at the last epoch
   patience: 10                 # early stop: epochs without a better val loss
   select: val_auroc            # keep the epoch with the best val AUROC (demos vs perturbed val plans), or val_loss:

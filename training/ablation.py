@@ -2,7 +2,11 @@
 
 α ∈ {0, 1e−7, 1e−6, 1e−5, 1e−4} at β = 1e−3, and β ∈ {0, 1e−5, 1e−4, 1e−3, 1e−2} at
 α = 1e−5, over several seeds: epochs to converge (best val epoch + 1) and the fraction of
-trivial members, plus val score and AUROC. Everything else comes from params.yaml. The table
+trivial members at that epoch (the paper's protocol: the model at the best val loss, whatever
+``training.select`` says), plus val score and AUROC. The grid values are the paper's, which it
+uses with lr 1e−4; with ``scale_with_lr`` (the default) they are multiplied by lr / 1e−4, so
+each step keeps the paper's size relative to Adam's (params.yaml's lr is 1e−2: α, β × 100),
+and the table shows both. Everything else comes from params.yaml. The table
 is written as Markdown and JSON (``reports/ablation_<type>.{md,json}``) and every run is
 logged to MLflow with ``stage=ablation``.
 """
@@ -22,6 +26,7 @@ from training.train import load_data, select_device, train
 ALPHAS = (0.0, 1e-7, 1e-6, 1e-5, 1e-4)
 BETAS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 ALPHA_AT, BETA_AT = 1e-5, 1e-3
+PAPER_LR = 1e-4  # the learning rate the paper's α/β values go with
 
 
 def grid() -> list[tuple[str, float, float]]:
@@ -36,6 +41,7 @@ def run(
     out_dir: Path | None = None,
     track: bool = True,
     progress: bool = True,
+    scale_with_lr: bool = True,
 ) -> list[dict]:
     """Train every grid point × seed; returns the rows (also written to out_dir)."""
     from tqdm import tqdm
@@ -50,19 +56,24 @@ def run(
     rows = []
     points = grid()
     bar = tqdm(total=len(points) * seeds, desc=f"ablation {scenario_type}", disable=not progress)
+    scale = cfg.training.lr / PAPER_LR if scale_with_lr else 1.0
     for which, alpha, beta in points:
         per_seed = []
         for seed in range(seeds):
             c = cfg.model_copy(
                 update={
                     "training": cfg.training.model_copy(
-                        update={"alpha": alpha, "beta": beta, "seed": cfg.training.seed + seed}
+                        update={
+                            "alpha": alpha * scale,
+                            "beta": beta * scale,
+                            "seed": cfg.training.seed + seed,
+                        }
                     )
                 }
             )
             t0 = time.perf_counter()
             result = train(c, data, dev)
-            best = result["history"][result["best_epoch"]]
+            best = result["history"][result["loss_epoch"]]
             rec = {
                 "epochs_to_converge": result["loss_epoch"] + 1,
                 "epochs": len(result["history"]),
@@ -83,7 +94,14 @@ def run(
                     },
                 ):
                     mlflow.log_params(
-                        {"alpha": alpha, "beta": beta, "seed": c.training.seed, "varied": which}
+                        {
+                            "alpha": c.training.alpha,
+                            "beta": c.training.beta,
+                            "paper_alpha": alpha,
+                            "paper_beta": beta,
+                            "seed": c.training.seed,
+                            "varied": which,
+                        }
                     )
                     mlflow.log_metrics({k: float(v) for k, v in rec.items()})
             bar.update(1)
@@ -96,6 +114,8 @@ def run(
                 "varied": which,
                 "alpha": alpha,
                 "beta": beta,
+                "alpha_used": alpha * scale,
+                "beta_used": beta * scale,
                 "seeds": seeds,
                 "mean": {k: v[0] for k, v in agg.items()},
                 "std": {k: v[1] for k, v in agg.items()},
@@ -117,15 +137,18 @@ def markdown(rows: list[dict], scenario_type: str, cfg: FloraConfig) -> str:
         f"lr {t.lr:g}, h {t.hardness:g}, {t.members} members, aggregation {t.aggregation}, "
         f"≤ {t.max_train_windows} train windows, ≤ {t.max_epochs} epochs (patience {t.patience}); "
         "mean ± std over seeds. Trivial = the member's crisp formula held on every random "
-        "predicate input (≈ ⊤).",
+        "predicate input (≈ ⊤). All figures at the best-val-loss epoch (the paper's protocol). "
+        "α, β: the paper's values (for its lr 1e−4); used: what this run stepped with.",
         "",
-        "| varied | α | β | epochs to converge | trivial fraction | val score | AUROC | fidelity |",
-        "|---|---|---|---|---|---|---|---|",
+        "| varied | α | β | α used | β used | epochs to converge | trivial fraction | val score "
+        "| AUROC | fidelity |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         m, s = r["mean"], r["std"]
         lines.append(
             f"| {r['varied']} | {r['alpha']:g} | {r['beta']:g} | "
+            f"{r.get('alpha_used', r['alpha']):g} | {r.get('beta_used', r['beta']):g} | "
             f"{m['epochs_to_converge']:.1f} ± {s['epochs_to_converge']:.1f} | "
             f"{m['trivial_fraction']:.2f} ± {s['trivial_fraction']:.2f} | "
             f"{m['val_score']:.3f} | {m['auroc']:.3f} | {m['fidelity']:.3f} |"

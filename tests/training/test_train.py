@@ -157,3 +157,26 @@ def test_run_writes_checkpoint_metrics_and_mlflow(
     arts = {a.path for a in mlflow.tracking.MlflowClient().list_artifacts(m["mlflow_run_id"])}
     assert {"ensemble.pt", "curves.png"} <= arts
     shutil.rmtree(tmp_path / "models")
+
+
+def test_ablation_scales_the_papers_grid_to_our_lr_and_writes_the_table(
+    monkeypatch, tmp_path: Path
+) -> None:
+    """`flora ablate`: the paper's α/β (for its lr 1e−4) scaled by lr / 1e−4, the figures taken
+    at the best-val-loss epoch, one row per grid point, Markdown + JSON written."""
+    from training import ablation
+
+    demos = _demos(48, 4)
+    data = Data(demos[:32], demos[32:], _negatives(demos[32:]), NAMES)
+    monkeypatch.setattr(ablation, "load_data", lambda *a, **k: data)
+    monkeypatch.setattr(ablation, "grid", lambda: [("α", 0.0, 1e-3), ("α", 1e-5, 1e-3)])
+    cfg = _cfg(**{"training.max_epochs": 3, "training.lr": 1e-2})
+    rows = ablation.run(cfg, "stopping", seeds=2, out_dir=tmp_path, track=False, progress=False)
+    assert [(r["alpha_used"], r["beta_used"]) for r in rows] == [
+        pytest.approx((0.0, 0.1)),
+        pytest.approx((1e-3, 0.1)),
+    ]
+    assert all(len(r["runs"]) == 2 and 1 <= r["mean"]["epochs_to_converge"] <= 3 for r in rows)
+    table = (tmp_path / "ablation_stopping.md").read_text()
+    assert "| α used | β used |" in table and table.count("\n| α |") == 2
+    assert json.loads((tmp_path / "ablation_stopping.json").read_text())[1]["alpha"] == 1e-5
