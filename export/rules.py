@@ -1067,6 +1067,27 @@ def describe(
     }
 
 
+def member_conflicts(members: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Why an ensemble that ∧-combines its members is ⊥: the atoms (predicate + temporal
+    operators) that some members force true and others force false (unit clauses of their
+    CNFs). Typically predicates whose values on the demonstrations hover around 0, so members
+    learned opposite signs. Empty when the contradiction comes from longer clauses."""
+    forced: dict[tuple[str, tuple[str, ...]], dict[bool, list[int]]] = {}
+    for m in members:
+        for clause in m.get("cnf") or []:
+            if len(clause) == 1:
+                lit = clause[0]
+                key = (lit["predicate"], tuple(lit["temporal"]))
+                forced.setdefault(key, {True: [], False: []})[not lit["negated"]].append(
+                    m["index"]
+                )
+    return [
+        {"predicate": p, "temporal": list(t), "true_in": v[True], "false_in": v[False]}
+        for (p, t), v in sorted(forced.items())
+        if v[True] and v[False]
+    ]
+
+
 # ------------------------------------------------------------------------------ fidelity
 @_no_grad
 def fidelity(model: Any, signals: Any, batch: int = 64) -> dict[str, Any]:
@@ -1185,6 +1206,8 @@ def build_rules(
         "fidelity": fid["ensemble"] if fid else None,
         "theta": {k: spec["value"] for k, spec in thetas.items()},
     }
+    if ensemble["contradiction"]:
+        ensemble["member_conflicts"] = member_conflicts(members)
     doc = {
         "schema_version": SCHEMA_VERSION,
         "scenario_type": str(checkpoint_meta.get("scenario_type", "unknown")),
@@ -1426,6 +1449,13 @@ def _entry_text(
             f"mean |soft − crisp| {fid['mean_abs_diff']:.3g}"
         )
     lines = [head + (f"  [{', '.join(flags)}]" if flags else "")]
+    if e.get("member_conflicts"):
+        opposite = "; ".join(
+            f"{''.join(f'{op} ' for op in c['temporal'])}{c['predicate']} (true in members "
+            f"{', '.join(map(str, c['true_in']))}; false in {', '.join(map(str, c['false_in']))})"
+            for c in e["member_conflicts"]
+        )
+        lines.append(f"  ⊥ because members force opposite values of: {opposite}")
     if e["cnf_capped"]:
         text = render(e["formula"], theta, units)
         if len(text) > max_chars:

@@ -429,3 +429,39 @@ def test_fast_formula_check_agrees_with_the_schema(seed: int, mutation: str) -> 
     fast = _pointer_of(lambda: R.validate(doc, "doc"))
     full = _pointer_of(lambda: R.validate(doc, "doc", exhaustive=True))
     assert fast == full
+
+
+def test_contradictory_ensemble_names_the_atoms_its_members_disagree_on() -> None:
+    """Two members that are each satisfiable — G P1 ∧ P2 and ¬G P1 ∧ P2 — ∧-combined: the
+    ensemble is ⊥, and rules.json / `flora rules show` say which atom the members force to
+    opposite values (what makes trained ensembles ⊥: predicates near 0 on the demos)."""
+    net = ScoringLogicNetwork(
+        PassThrough(["P1", "P2", "P3"], 2), members=2, temporal_layers=2, aggregation="tree"
+    )
+    big = 10.0
+    with torch.no_grad():
+        first, last = net.temporal
+        first.gate.copy_(torch.tensor([[[0, 0, big]] * 3] * 2))  # identity
+        last.gate.copy_(torch.tensor([[[big, 0, 0], [0, 0, big], [0, 0, big]]] * 2))  # G P1, P2, P3
+        # pairs (P1,P2), (P1,P3), (P2,P3) as ∧; member 0: G P1 ∧ P2, member 1: ¬G P1 ∧ P2
+        net.propositional.neg.copy_(
+            torch.tensor([[[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]], [[-1.0, 1.0], [-1.0, 1.0],
+                                                                  [1.0, 1.0]]]) * big
+        )
+        net.propositional.neg[:, 1:, 1] = big  # P3 as is; it is forced true in both members
+        net.propositional.gate.copy_(torch.tensor([[[big, 0.0]] * 3] * 2))  # ∧
+        net.aggregate.gate.copy_(torch.tensor([[[big, 0.0]] * 2] * 2))  # ∧
+        net.ensemble.gate.copy_(torch.tensor([[[big, 0.0]]]))  # ∧ of the members
+    doc = R.build_rules(net, {"scenario_type": "toy"}, kinds=FIG2_KINDS)
+    assert [m["contradiction"] for m in doc["members"]] == [False, False]
+    ens = doc["ensemble"]
+    assert ens["contradiction"] is True
+    assert ens["member_conflicts"] == [
+        {"predicate": "P1", "temporal": ["G"], "true_in": [0], "false_in": [1]}
+    ]
+    R.validate(doc)
+    text = R.show_text(doc)
+    assert "⊥ because members force opposite values of: G P1 (true in members 0; false in 1)" in (
+        text
+    )
+    assert "member_conflicts" not in doc["members"][0]
