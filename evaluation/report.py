@@ -114,18 +114,22 @@ def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
     doc.heading("Table II: rule complexity and closed-loop scores per scenario type")
     h = summary["headline"]
     scorers = sorted(h["cls_nr"], key=lambda s: list(SCORER_LABELS).index(s))
-    header = ["type", "scenarios", "#cond", "#action", "#rules", "trivial"]
+    header = ["type", "scenarios", "#cond", "#action", "#rules", "trivial", "⊥",
+              "member #rules (median)"]
     header += [f"{SCORER_LABELS[s]} {m}" for m in ("CLS-NR", "CLS-R") for s in scorers]
     header.append("expert (log)")
     rows = []
     for typ, e in summary["per_type"].items():
         c = e.get("complexity") or {}
-        rows.append([typ, e["scenarios"], c.get("conditions"), c.get("actions"), c.get("rules"),
-                     c.get("trivial")]
+        bottom = bool(c.get("contradiction"))  # the ensemble's "⊤ → ⊥" is not a rule set
+        rows.append([typ, e["scenarios"]]
+                    + ([None] * 3 if bottom else
+                       [c.get("conditions"), c.get("actions"), c.get("rules")])
+                    + [c.get("trivial"), c.get("contradiction"), c.get("member_rules_median")]
                     + [e[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
                     + [e["expert"]])
-    rows.append(["all", sum(e["scenarios"] for e in summary["per_type"].values()), None, None,
-                 None, None] + [h[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
+    rows.append(["all", sum(e["scenarios"] for e in summary["per_type"].values())]
+                + [None] * 6 + [h[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
                 + [h["expert"]])
     doc.table(header, rows)
     best = {m: max(((v, s) for s, v in h[m].items() if v is not None), default=(None, None))
@@ -140,7 +144,10 @@ def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
         f"{SCORER_LABELS.get(best['cls_r'][1], '–')} {_fmt(best['cls_r'][0])}. Scores are "
         "nuPlan's closed-loop score (multipliers × weighted mean), averaged over the test "
         f"scenarios of each type ({cfg.evaluation.scenario_s:g} s each). '#rules' is empty "
-        "where the ensemble's CNF was capped or the ensemble is trivial (⊤).")
+        "where the ensemble's CNF was capped or the ensemble is trivial (⊤) or contradictory "
+        "(⊥: its members, each satisfiable, force some atom to opposite values; rules.json "
+        "lists them under member_conflicts, and the crisp scorer then rejects every "
+        "candidate); 'member #rules' is the median over the members' own rule sets.")
 
 
 def _ablations(doc: _Doc, summary: dict) -> None:

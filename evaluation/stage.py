@@ -280,4 +280,12 @@ def _complexity(rules_json: Path) -> dict | None:
         return None
     doc = json.loads(rules_json.read_text())
     ens = doc.get("ensemble", {})
-    return {**(ens.get("complexity") or {}), "trivial": ens.get("trivial")}
+    sizes = [m["complexity"]["rules"] for m in doc.get("members", [])
+             if (m.get("complexity") or {}).get("rules") is not None]
+    return {
+        **(ens.get("complexity") or {}),
+        "trivial": ens.get("trivial"),
+        "contradiction": ens.get("contradiction"),
+        "member_rules_median": float(np.median(sizes)) if sizes else None,
+        "member_conflicts": len(ens.get("member_conflicts") or []),
+    }
