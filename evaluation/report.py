@@ -114,7 +114,7 @@ def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
     doc.heading("Table II: rule complexity and closed-loop scores per scenario type")
     h = summary["headline"]
     scorers = sorted(h["cls_nr"], key=lambda s: list(SCORER_LABELS).index(s))
-    header = ["type", "scenarios", "#cond", "#action", "#rules", "trivial", "⊥",
+    header = ["type", "scenarios", "#cond", "#action", "#rules", "trivial", "⊥", "⊥ members",
               "member #rules (median)"]
     header += [f"{SCORER_LABELS[s]} {m}" for m in ("CLS-NR", "CLS-R") for s in scorers]
     header.append("expert (log)")
@@ -125,11 +125,12 @@ def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
         rows.append([typ, e["scenarios"]]
                     + ([None] * 3 if bottom else
                        [c.get("conditions"), c.get("actions"), c.get("rules")])
-                    + [c.get("trivial"), c.get("contradiction"), c.get("member_rules_median")]
+                    + [c.get("trivial"), c.get("contradiction"), c.get("bottom_members"),
+                       c.get("member_rules_median")]
                     + [e[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
                     + [e["expert"]])
     rows.append(["all", sum(e["scenarios"] for e in summary["per_type"].values())]
-                + [None] * 6 + [h[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
+                + [None] * 7 + [h[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
                 + [h["expert"]])
     doc.table(header, rows)
     best = {m: max(((v, s) for s, v in h[m].items() if v is not None), default=(None, None))
@@ -147,7 +148,8 @@ def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
         "where the ensemble's CNF was capped or the ensemble is trivial (⊤) or contradictory "
         "(⊥: its members, each satisfiable, force some atom to opposite values; rules.json "
         "lists them under member_conflicts, and the crisp scorer then rejects every "
-        "candidate); 'member #rules' is the median over the members' own rule sets.")
+        "candidate); 'member #rules' is the median over the rule sets of the members that "
+        "are not ⊥ themselves, '⊥ members' how many are.")
 
 
 def _ablations(doc: _Doc, summary: dict) -> None:

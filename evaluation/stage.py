@@ -280,12 +280,14 @@ def _complexity(rules_json: Path) -> dict | None:
         return None
     doc = json.loads(rules_json.read_text())
     ens = doc.get("ensemble", {})
-    sizes = [m["complexity"]["rules"] for m in doc.get("members", [])
-             if (m.get("complexity") or {}).get("rules") is not None]
+    members = doc.get("members", [])
+    sizes = [m["complexity"]["rules"] for m in members  # a ⊥ member's "⊤ → ⊥" is no rule set
+             if (m.get("complexity") or {}).get("rules") is not None and not m.get("contradiction")]
     return {
         **(ens.get("complexity") or {}),
         "trivial": ens.get("trivial"),
         "contradiction": ens.get("contradiction"),
         "member_rules_median": float(np.median(sizes)) if sizes else None,
         "member_conflicts": len(ens.get("member_conflicts") or []),
+        "bottom_members": sum(bool(m.get("contradiction")) for m in members),
     }
