@@ -116,6 +116,7 @@ stages:
       - evaluation/metrics.py
       - evaluation/scorers.py
       - evaluation/stage.py
+      - export/scorer.py
       - features/signals.py
       - features/geometry.py
     params:
@@ -135,6 +136,7 @@ stages:
       - metrics/train
       - metrics/critic
       - evaluation/report.py
+      - export/scorer.py
     params:
       - evaluation
     outs:

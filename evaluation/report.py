@@ -254,7 +254,10 @@ def _bird_eye_plots(cfg: FloraConfig, records: list[dict], figures: Path
         sln = SlnScorer(model_dir)
         scores = sln.score(sig)
         best = int(np.argmax(scores))
-        violations = sln.scorer.explain(sig, members=False)
+        # the ensemble's rules, and the members' own where the ensemble is ⊥ (explain skips
+        # a ⊥ formula): "m3:" marks a member's rule
+        bottom = bool(sln.scorer.rules["ensemble"].get("contradiction"))
+        violations = sln.scorer.explain(sig, members=bottom)
         fig, ax = plt.subplots(figsize=(7, 7))
         win = 45.0
         _draw_map(ax, m, ego, win)
@@ -269,8 +272,9 @@ def _bird_eye_plots(cfg: FloraConfig, records: list[dict], figures: Path
         ego_c = footprint_corners(Plans(*(np.array([[v]]) for v in (
             ego.x, ego.y, ego.heading, ego.speed, ego.accel))))[0, 0]
         ax.fill(ego_c[:, 0], ego_c[:, 1], color="tab:blue", zorder=4)
-        lines = [f"{n}: {scores[n]:.2f} " + ", ".join(v.rule for v in violations[n][:2])
-                 for n in range(len(scores))]
+        lines = [f"{n}: {scores[n]:.2f} " + ", ".join(
+                     (f"m{v.member}: " if v.member >= 0 else "") + v.rule
+                     for v in violations[n][:2]) for n in range(len(scores))]
         ax.text(0.01, 0.99, "\n".join(lines), transform=ax.transAxes, va="top", fontsize=6,
                 family="monospace", bbox={"facecolor": "white", "alpha": 0.8})
         ax.set_xlim(ego.x - win, ego.x + win)

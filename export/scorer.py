@@ -89,6 +89,11 @@ class Scorer:
 
     # ------------------------------------------------------------------ explanations
 
+    @property
+    def rules(self) -> dict:
+        """The model's rules.json document (validated on first use)."""
+        return self._load_rules()
+
     def _load_rules(self) -> dict:
         if self._rules is None:
             from export import rules
@@ -106,7 +111,9 @@ class Scorer:
         """Per candidate, the crisp rules it violates (robustness < 0), worst first.
 
         The ensemble's rules are checked with member 0's θ; with ``members`` each member's own
-        rules are checked with its own θ too.
+        rules are checked with its own θ too. A formula that is a contradiction (⊥) is skipped:
+        its one rule "⊤ → ⊥" fails for every candidate alike and says nothing about any of
+        them (rules.json's ``member_conflicts`` says why an ensemble is ⊥).
         """
         from export import rules as rules_mod
 
@@ -118,6 +125,8 @@ class Scorer:
         if members:
             groups += [(m["index"], m, m["index"]) for m in doc["members"]]
         for member, entry, theta_of in groups:
+            if entry.get("contradiction"):
+                continue
             per_pred = {n: values[:, theta_of, :, i] for i, n in enumerate(names)}  # [N, T]
             for rule in entry.get("rules", []):
                 rob = rules_mod.rule_robustness(rule, per_pred)  # [N]

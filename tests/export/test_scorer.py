@@ -153,3 +153,21 @@ def test_the_scorer_runtime_does_not_import_torch(exported) -> None:
     )
     assert out.returncode == 0, out.stderr
     assert "(2,) 2" in out.stdout
+
+
+def test_explain_skips_a_contradictory_formula(exported, monkeypatch) -> None:
+    """A ⊥ ensemble's only rule, "⊤ → ⊥", fails for every candidate alike: explain leaves it
+    out and still reports the members' own violations."""
+    import copy
+
+    from export.scorer import Scorer
+
+    scorer = Scorer.load(exported[0])
+    x = _windows(2)
+    x[1, 40:, SIGNAL_INDEX["drivable_margin"]] = np.linspace(0.0, -3.0, 40)
+    doc = copy.deepcopy(scorer._load_rules())
+    doc["ensemble"].update(contradiction=True, rules=[{"if": [], "then": [], "text": "⊤ → ⊥"}])
+    monkeypatch.setattr(scorer, "_rules", doc)
+    why = scorer.explain(x)
+    assert why[0] == [] and why[1] and all(v.member >= 0 for v in why[1])
+    assert all("InDrivable" in v.rule for v in why[1])
