@@ -146,8 +146,8 @@ def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
         "nuPlan's closed-loop score (multipliers × weighted mean), averaged over the test "
         f"scenarios of each type ({cfg.evaluation.scenario_s:g} s each). '#rules' is empty "
         "where the ensemble's CNF was capped or the ensemble is trivial (⊤) or contradictory "
-        "(⊥: its members, each satisfiable, force some atom to opposite values; rules.json "
-        "lists them under member_conflicts, and the crisp scorer then rejects every "
+        "(⊥: members force some atom to opposite values, listed in rules.json under "
+        "member_conflicts, or members are ⊥ themselves; the crisp scorer then rejects every "
         "candidate); 'member #rules' is the median over the rule sets of the members that "
         "are not ⊥ themselves, '⊥ members' how many are.")
 
