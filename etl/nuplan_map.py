@@ -497,6 +497,14 @@ def load_map(maps_root: Path | str, map_name: str) -> NuPlanMap:
     MapError when the GeoPackage lacks a layer, key column or projected CRS, or holds
     geometry of the wrong type.
     """
+    gpkg, map_name, version = map_file(maps_root, map_name)
+    stat = gpkg.stat()
+    return _load_cached(gpkg.resolve(), map_name, version, stat.st_mtime_ns, stat.st_size)
+
+
+def map_file(maps_root: Path | str, map_name: str) -> tuple[Path, str, str]:
+    """(map.gpkg path, map name, version) of ``map_name`` under a nuPlan maps root, resolved
+    through the maps version file as `load_map` does (same errors; the file is not read)."""
     root = Path(maps_root).expanduser()
     map_name = map_name.removesuffix(".gpkg")  # as GPKGMapsDB.load_vector_layer
     version_file = root / MAPS_VERSION_FILE
@@ -522,8 +530,7 @@ def load_map(maps_root: Path | str, map_name: str) -> NuPlanMap:
     if not gpkg.is_file():
         raise MissingMapError(gpkg, f"map file of {map_name!r} version {version!r} not found",
                               expected=f"<maps_root>/{map_name}/{version}/map.gpkg")
-    stat = gpkg.stat()
-    return _load_cached(gpkg.resolve(), map_name, version, stat.st_mtime_ns, stat.st_size)
+    return gpkg, map_name, version
 
 
 @lru_cache(maxsize=4)

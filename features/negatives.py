@@ -139,7 +139,7 @@ def _process(args: tuple) -> tuple[str, dict[str, int], str | None]:
     cfg = FloraConfig.model_validate_json(cfg_json)
     db, out_dir = Path(db), Path(out_dir)
     marker = out_dir / "_logs" / f"{db.stem}.json"
-    fp = _fingerprint(db, cfg)
+    fp = _fingerprint(db, cfg, Path(maps_dir))
     if marker.exists() and json.loads(marker.read_text()).get("fingerprint") == fp:
         return db.stem, json.loads(marker.read_text())["counts"], None
     try:

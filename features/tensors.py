@@ -29,6 +29,7 @@ import os
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +38,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from etl.errors import FloraInputError
-from etl.nuplan_db import read_log
-from etl.nuplan_map import load_map
+from etl.nuplan_db import read_log, read_log_meta
+from etl.nuplan_map import load_map, map_file
 from etl.scenarios import assign_splits, window_starts
 from features.catalogue import SIGNAL_INDEX, SIGNAL_NAMES, manifest_entries
 from features.scenes import ego_plan, log_scene
@@ -94,12 +95,18 @@ def code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def _fingerprint(db: Path, cfg: FloraConfig) -> str:
+def _fingerprint(db: Path, cfg: FloraConfig, maps_dir: Path) -> str:
+    """sha256 of what a log's windows depend on: the code, the log file, its map file and the
+    ETL's parameters. A log or map that cannot be read gets a fingerprint all the same (the
+    ETL then reports and skips the log)."""
     h = hashlib.sha256()
     h.update(code_fingerprint().encode())
-    with open(db, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
+    h.update(_file_digest(db.resolve(), *_stat_key(db)).encode())
+    try:
+        gpkg, _, _ = map_file(maps_dir, read_log_meta(db).map_name)
+        h.update(_file_digest(gpkg.resolve(), *_stat_key(gpkg)).encode())
+    except (FloraInputError, OSError) as exc:
+        h.update(f"unreadable: {type(exc).__name__}".encode())
     h.update(
         json.dumps(
             {
@@ -112,6 +119,22 @@ def _fingerprint(db: Path, cfg: FloraConfig) -> str:
             default=str,
         ).encode()
     )
+    return h.hexdigest()
+
+
+def _stat_key(path: Path) -> tuple[int, int]:
+    st = path.stat()
+    return st.st_mtime_ns, st.st_size
+
+
+@lru_cache(maxsize=64)
+def _file_digest(path: Path, mtime_ns: int, size: int) -> str:
+    """sha256 of a file's bytes, cached per (path, mtime, size): a worker hashes each map once,
+    not once per log."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
     return h.hexdigest()
 
 
@@ -210,7 +233,7 @@ def _process(args: tuple) -> LogResult:
     cfg = FloraConfig.model_validate_json(cfg_json)
     db, out_dir = Path(db), Path(out_dir)
     marker = out_dir / MARKERS / f"{db.stem}.json"
-    fp = _fingerprint(db, cfg)
+    fp = _fingerprint(db, cfg, Path(maps_dir))
     if marker.exists():
         old = json.loads(marker.read_text())
         if old.get("fingerprint") == fp and all(

@@ -176,3 +176,31 @@ def test_a_code_change_redoes_every_log(etl_out, synth_dir: Path, cfg, tmp_path:
     after = {m.name: json.loads(m.read_text())["fingerprint"] for m in (copy / "_logs").glob("*")}
     assert after.keys() == before.keys() and all(after[k] != before[k] for k in before)
     assert _digests(copy) == _digests(out)  # the same code in fact: the same bytes
+
+
+def test_a_map_change_redoes_the_logs_of_that_map_only(etl_out, synth_dir: Path, cfg,
+                                                       tmp_path: Path) -> None:
+    """The markers carry a hash of each log's map file too: after a map is edited, the logs
+    recorded on it are redone and the others are reused."""
+    import sqlite3
+
+    from etl.nuplan_db import read_log_meta
+    from etl.nuplan_map import map_file
+
+    out, _ = etl_out
+    copy, maps = tmp_path / "copy", tmp_path / "maps"
+    shutil.copytree(out, copy)
+    shutil.copytree(synth_dir / "maps", maps)
+    logs = sorted((synth_dir / "logs").glob("*.db"))
+    on = {db.stem: read_log_meta(db).map_name for db in logs}
+    edited = on[logs[0].stem]
+    gpkg, _, _ = map_file(maps, edited)
+    with sqlite3.connect(gpkg) as conn:  # new bytes, same map content
+        conn.execute("CREATE TABLE flora_test_note (note TEXT)")
+    before = {m.stem: json.loads(m.read_text())["fingerprint"] for m in (copy / "_logs").glob("*")}
+    run(cfg, logs_dir=synth_dir / "logs", maps_dir=maps, out_dir=copy, workers=1, progress=False)
+    after = {m.stem: json.loads(m.read_text())["fingerprint"] for m in (copy / "_logs").glob("*")}
+    changed = {k for k in before if after[k] != before[k]}
+    assert changed == {k for k in before if on[k] == edited}
+    assert 0 < len(changed) < len(before)  # the synthetic logs use two maps
+    assert _digests(copy) == _digests(out)
