@@ -61,7 +61,7 @@ def main() -> None:
         onnx_t = timeit(lambda x=x: sess.run(["score"], {"signals": x}), args.repeats)
         with torch.no_grad():
             torch_t = timeit(lambda xt=xt: model(xt), max(args.repeats // 4, 10))
-        pv = preds.run(["predicates"], {"signals": x})[0][:, 0]  # [N, T, P] of member 0's θ
+        pv = preds.run(["predicates"], {"signals": x})[0]  # [N, M, T, P]: each member's θ
         crisp_t = timeit(
             lambda pv=pv: rules.evaluate_all(formula, pv, names), max(args.repeats // 4, 10)
         )

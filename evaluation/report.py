@@ -146,10 +146,12 @@ def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
         "nuPlan's closed-loop score (multipliers × weighted mean), averaged over the test "
         f"scenarios of each type ({cfg.evaluation.scenario_s:g} s each). '#rules' is empty "
         "where the ensemble's CNF was capped or the ensemble is trivial (⊤) or contradictory "
-        "(⊥: members force some atom to opposite values, listed in rules.json under "
-        "member_conflicts, or members are ⊥ themselves; the crisp scorer then rejects every "
-        "candidate); 'member #rules' is the median over the rule sets of the members that "
-        "are not ⊥ themselves, '⊥ members' how many are.")
+        "(⊥: members force some atom, read with the same θ, to opposite values, listed in "
+        "rules.json under member_conflicts, or members are ⊥ themselves; the crisp scorer then "
+        "rejects every candidate). The ensemble's rules read each predicate with a member's "
+        "own θ, written P@mK where members' θ differ (one θ-monotone predicate's atoms imply "
+        "each other, so only the tightest of them stays); 'member #rules' is the median over "
+        "the rule sets of the members that are not ⊥ themselves, '⊥ members' how many are.")
 
 
 def _ablations(doc: _Doc, summary: dict) -> None:

@@ -21,9 +21,14 @@ atoms of one predicate the theory ``G p → p → F p`` and ``G p → G F p → 
 simplifier uses it (and only matters where one predicate appears under several operators, i.e.
 in the ensemble). An atom is true when its value is > 0.
 
-The ensemble's formula uses the member formulas over shared predicate names; each member has
-its own θ, so evaluating the ensemble tree with one set of predicate values is exact only when
-the members' θ agree (the ensemble entry of rules.json lists each member's θ).
+Each member has its own θ, so in the ensemble's formula the same predicate name under two
+members' different θ is two different propositions (``F TurnLeft`` at θ = 0.1 rad/s and
+``G ¬TurnLeft`` at θ = 0.3 rad/s hold together). There a predicate node carries the member whose
+θ it reads (``{"op": "pred", "name": …, "member": m}``, written ``TurnLeft@m3``; members with
+equal θ share the lowest one's); a predicate whose θ all members share (or that has none) stays
+one atom. So the ensemble is ⊥ only where members with the same θ disagree, or a member is ⊥
+itself, and ``robustness(extract(model), member_values(x, names))`` equals the hard network's
+ensemble score bit for bit (x: each member's predicate values, [N, M, T, P]).
 """
 
 from __future__ import annotations
@@ -68,7 +73,7 @@ SCHEMA_VERSION = 1
 SCHEMA_PATH = Path(__file__).with_name("rules.schema.json")
 
 Formula = dict[str, Any]  # {"op": "and"|"or"|"not"|"G"|"F", "args": [...]} | {"op": "pred", ...}
-Literal = dict[str, Any]  # {"predicate": str, "temporal": [...], "negated": bool}
+Literal = dict[str, Any]  # {"predicate": str, "temporal": [...], "negated": bool[, "member": int]}
 
 
 class RulesSchemaError(ValueError):
@@ -106,8 +111,20 @@ def _deep(limit: int = 20_000) -> Iterator[None]:
 
 
 # ------------------------------------------------------------------------------ formula trees
-def pred(name: str) -> Formula:
-    return {"op": "pred", "name": name}
+def pred(name: str, member: int | None = None) -> Formula:
+    """A predicate node; ``member``: whose θ it reads (ensemble formulas, where θ differ)."""
+    return {"op": "pred", "name": name} if member is None else {
+        "op": "pred", "name": name, "member": int(member)}
+
+
+def atom_name(name: str, member: int | None = None) -> str:
+    """The key of a predicate's values in `robustness`'s ``values``: ``name``, or
+    ``name@m<member>`` for a member's own θ (see `member_values`)."""
+    return name if member is None else f"{name}@m{member}"
+
+
+def _node_key(node: Formula) -> str:
+    return atom_name(node["name"], node.get("member"))
 
 
 def negate(x: Formula) -> Formula:
@@ -172,14 +189,52 @@ def _aggregate(items: list[Formula], logits: torch.Tensor, mode: str) -> Formula
     return xs[0]
 
 
+def ensemble_theory(model: Any, names: Sequence[str]) -> dict[str, dict[int, float]]:
+    """Predicate → {member: direction × θ} for the predicates whose value moves monotonically
+    with their one θ (``model.predicates.theta_monotone()``) and whose θ differ between
+    members: the order in which one member's atom implies another's (`_Atoms`)."""
+    monotone = getattr(model.predicates, "theta_monotone", None)
+    if monotone is None:
+        return {}
+    direction, thetas = monotone(), _thetas(model)
+    out = {}
+    for name, owner in zip(names, member_atoms(model, names), strict=True):
+        if name not in direction or owner[0] is None:
+            continue
+        (key,) = [k for k in thetas if k.partition(".")[0] == name]
+        out[name] = {m: direction[name] * thetas[key]["value"][m] for m in sorted(set(owner))}
+    return out
+
+
+def member_atoms(model: Any, names: Sequence[str]) -> list[list[int | None]]:
+    """Per predicate, per member: the member whose θ the ensemble's atom of that predicate
+    reads (the lowest-indexed member with the same θ values), or None for all members where
+    every member has the same θ or the predicate has none (one shared atom)."""
+    thetas = _thetas(model)
+    out: list[list[int | None]] = []
+    for name in names:
+        keys = [k for k in thetas if k.partition(".")[0] == name]
+        vectors = [tuple(thetas[k]["value"][m] for k in keys) for m in range(model.members)]
+        if len(set(vectors)) <= 1:
+            out.append([None] * model.members)
+            continue
+        first: dict[tuple[float, ...], int] = {}
+        out.append([first.setdefault(v, m) for m, v in enumerate(vectors)])
+    return out
+
+
 @_no_grad
-def _member_formula(model: Any, m: int, names: list[str]) -> Formula:
+def _member_formula(
+    model: Any, m: int, names: list[str], qualify: list[list[int | None]] | None = None
+) -> Formula:
+    """Member m's crisp formula; with ``qualify`` (`member_atoms`) its predicate nodes name the
+    member whose θ they read, as the ensemble's formula needs."""
     import torch
 
     atoms = []
     selected = [layer.gate[m].argmax(-1).tolist() for layer in model.temporal]  # [L][P]: G F id
     for i, name in enumerate(names):
-        node, last = pred(name), None
+        node, last = pred(name, None if qualify is None else qualify[i][m]), None
         for layer_ops in selected:  # first layer innermost, last layer outermost (t = 0)
             op = layer_ops[i]
             if op == 2 or "GF"[op] == last:  # identity; G G = G, F F = F
@@ -214,7 +269,8 @@ def extract(model: Any, member: int | None = None, names: Sequence[str] | None =
         if not 0 <= member < model.members:
             raise IndexError(f"member {member}: the model has {model.members} members")
         return _member_formula(model, member, names)
-    members = [_member_formula(model, m, names) for m in range(model.members)]
+    qualify = member_atoms(model, names)
+    members = [_member_formula(model, m, names, qualify) for m in range(model.members)]
     return _aggregate(members, model.ensemble.gate[0], model.ensemble.mode)
 
 
@@ -230,7 +286,7 @@ def _chain_key(node: Formula) -> tuple[str, ...] | None:
     while node["op"] in ("G", "F"):
         ops.append(node["op"])
         node = node["args"][0]
-    return (*ops, node["name"]) if node["op"] == "pred" else None
+    return (*ops, _node_key(node)) if node["op"] == "pred" else None
 
 
 def _eval(node: Formula, values: Mapping[str, np.ndarray], memo: dict) -> np.ndarray:
@@ -240,12 +296,14 @@ def _eval(node: Formula, values: Mapping[str, np.ndarray], memo: dict) -> np.nda
         if key is not None and key in memo:
             return memo[key]
         if op == "pred":
-            if node["name"] not in values:
+            name = _node_key(node)
+            if name not in values:
                 raise KeyError(
-                    f"robustness: no values for predicate {node['name']!r} "
-                    f"(given: {sorted(values)})"
+                    f"robustness: no values for predicate {name!r} (given: {sorted(values)}"
+                    + ("; `member_values` gives each member's" if "member" in node else "")
+                    + ")"
                 )
-            out = values[node["name"]]
+            out = values[name]
         else:
             out = _suffix(_eval(node["args"][0], values, memo), op)
         if key is not None:
@@ -275,19 +333,38 @@ def robustness(formula: Formula, values: Mapping[str, Any]) -> float | np.ndarra
     return float(out) if out.ndim == 0 else out
 
 
-def evaluate_all(formula: Formula, predicate_values: Any, names: Sequence[str]) -> np.ndarray:
-    """Robustness of ``formula`` on each of N windows: predicate_values [N, T, P] → [N]."""
+def member_values(predicate_values: Any, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """``values`` for `robustness` from each member's predicate values [N, M, T, P]: every
+    ``name@m<k>`` (member k's θ) and the plain ``name`` (member 0's: a plain atom is one whose
+    θ all members share)."""
     x = np.asarray(predicate_values)
+    if x.ndim != 4 or x.shape[-1] != len(names):
+        raise ValueError(
+            f"member_values: predicate values of shape {x.shape}, expected "
+            f"[N, M, T, {len(names)}] (P = len(names))"
+        )
+    out = {n: x[:, 0, :, i] for i, n in enumerate(names)}
+    for m in range(x.shape[1]):
+        out.update({atom_name(n, m): x[:, m, :, i] for i, n in enumerate(names)})
+    return out
+
+
+def evaluate_all(formula: Formula, predicate_values: Any, names: Sequence[str]) -> np.ndarray:
+    """Robustness of ``formula`` on each of N windows: predicate_values [N, T, P] (one set of
+    θ) or [N, M, T, P] (each member's θ, as the ensemble's formula needs) → [N]."""
+    x = np.asarray(predicate_values)
+    if x.ndim == 4 and x.shape[-1] == len(names):
+        return np.asarray(robustness(formula, member_values(x, names)))
     if x.ndim != 3 or x.shape[-1] != len(names):
         raise ValueError(
             f"evaluate_all: predicate values of shape {x.shape}, expected "
-            f"[N, T, {len(names)}] (P = len(names))"
+            f"[N, T, {len(names)}] or [N, M, T, {len(names)}] (P = len(names))"
         )
     return np.asarray(robustness(formula, {n: x[..., i] for i, n in enumerate(names)}))
 
 
 def literal_formula(lit: Literal) -> Formula:
-    node = pred(lit["predicate"])
+    node = pred(lit["predicate"], lit.get("member"))
     for op in reversed(lit["temporal"]):  # temporal lists outer operator first
         node = _temporal(op, node)
     return negate(node) if lit["negated"] else node
@@ -332,7 +409,8 @@ def _canonical(ops: Sequence[str]) -> tuple[str, ...]:
     return () if not kinds else (ops[0],) if len(kinds) == 1 else ("G", "F")
 
 
-def _atom_of(node: Formula) -> tuple[str, tuple[str, ...]]:
+def _atom_of(node: Formula) -> tuple[str, int, tuple[str, ...]]:
+    """(predicate, member whose θ it reads or −1 for a shared atom, temporal class)."""
     ops: list[str] = []
     while node["op"] in ("G", "F"):
         ops.append(node["op"])
@@ -342,15 +420,26 @@ def _atom_of(node: Formula) -> tuple[str, tuple[str, ...]]:
             "CNF: a temporal operator over a compound formula is not an atom "
             "(the network only puts G/F directly on predicates)"
         )
-    return node["name"], _canonical(ops)
+    return node["name"], int(node.get("member", -1)), _canonical(ops)
 
 
 class _Atoms:
     """Atom table: literal 2i = atom i, 2i + 1 = ¬atom i; atoms sorted by predicate order (the
-    model's names, else alphabetical) then temporal class, so sorted literals read in order."""
+    model's names, else alphabetical), member, then temporal class, so sorted literals read in
+    order.
 
-    def __init__(self, formula: Formula, order: Sequence[str] | None) -> None:
-        keys: set[tuple[str, tuple[str, ...]]] = set()
+    ``strength``: predicate → member → rank r, for predicates that rise monotonically with r
+    (direction × θ, `ensemble_theory`): where r_i ≤ r_j, p read with member i's θ is ≤ p with
+    member j's at every input, so each temporal class of the first implies that of the second.
+    """
+
+    def __init__(
+        self,
+        formula: Formula,
+        order: Sequence[str] | None,
+        strength: Mapping[str, Mapping[int, float]] | None = None,
+    ) -> None:
+        keys: set[tuple[str, int, tuple[str, ...]]] = set()
         stack = [formula]
         while stack:
             node = stack.pop()
@@ -359,13 +448,28 @@ class _Atoms:
             else:
                 stack.extend(node.get("args", []))
         rank = {n: i for i, n in enumerate(order or ())}
-        self.keys = sorted(keys, key=lambda k: (rank.get(k[0], len(rank)), k[0], _CLASS_RANK[k[1]]))
+        self.keys = sorted(
+            keys, key=lambda k: (rank.get(k[0], len(rank)), k[0], k[1], _CLASS_RANK[k[2]])
+        )
         self.index = {k: i for i, k in enumerate(self.keys)}
-        # theory: imp[l] = literals of the same predicate that l implies (both polarities)
+        # theory: imp[l] = literals of the same predicate (and θ) that l implies (both polarities)
         self.imp: dict[int, set[int]] = {}
-        for i, (name_i, ci) in enumerate(self.keys):
-            for j, (name_j, cj) in enumerate(self.keys):
-                if i != j and name_i == name_j and (ci, cj) in _CLASS_IMPLIES:
+        strength = strength or {}
+
+        def below(name: str, mi: int, mj: int) -> bool:  # p with θ_i ≤ p with θ_j everywhere
+            if mi == mj:
+                return True
+            r = strength.get(name)
+            return r is not None and mi in r and mj in r and r[mi] <= r[mj]
+
+        for i, (name_i, mi, ci) in enumerate(self.keys):
+            for j, (name_j, mj, cj) in enumerate(self.keys):
+                if (
+                    i != j
+                    and name_i == name_j
+                    and (ci == cj or (ci, cj) in _CLASS_IMPLIES)
+                    and below(name_i, mi, mj)
+                ):
                     self.imp.setdefault(2 * i, set()).add(2 * j)  # a ⇒ b
                     self.imp.setdefault(2 * j + 1, set()).add(2 * i + 1)  # ¬b ⇒ ¬a
         self.impby: dict[int, set[int]] = {}
@@ -380,8 +484,11 @@ class _Atoms:
         return 2 * self.index[_atom_of(node)] + int(negated)
 
     def literal(self, lit: int) -> Literal:
-        name, cls = self.keys[lit >> 1]
-        return {"predicate": name, "temporal": list(cls), "negated": bool(lit & 1)}
+        name, member, cls = self.keys[lit >> 1]
+        out: Literal = {"predicate": name, "temporal": list(cls), "negated": bool(lit & 1)}
+        if member >= 0:
+            out["member"] = member
+        return out
 
 
 # ------------------------------------------------------------------------------ tree → CNF
@@ -466,7 +573,13 @@ class _Converter:
             raise ValueError(f"formula node with unknown op {op!r}")
         parts = [self.clauses(a, negated) for a in node["args"]]
         if (op == "and") != negated:  # a conjunction: union
-            return self._check(self.subsume(c for p in parts for c in p))
+            union = self.subsume(c for p in parts for c in p)
+            if len(union) > self.limits.max_clauses:
+                # too many (an ensemble's members flatten into one ∧ of ~10 × 780 pair
+                # clauses): the 2-SAT pass shrinks them to what they force (~40 unit clauses
+                # a member), an equivalent CNF
+                union = _two_sat(union, self.atoms, self, _Stats())
+            return self._check(union)
         # a disjunction: distribute, smallest parts first; a part of several clauses is first
         # simplified by the 2-SAT pass (a ⊥ part drops out, forced literals shrink the product)
         parts = [
@@ -914,13 +1027,17 @@ class CNF:
 
 
 def to_cnf(
-    formula: Formula, names: Sequence[str] | None = None, limits: CNFLimits = DEFAULT_LIMITS
+    formula: Formula,
+    names: Sequence[str] | None = None,
+    limits: CNFLimits = DEFAULT_LIMITS,
+    strength: Mapping[str, Mapping[int, float]] | None = None,
 ) -> CNF:
     """Tree → simplified CNF: negations pushed to the atoms, ∨ distributed over ∧ with valid
     and subsumed clauses dropped on the way (capped by ``limits``), then the 2-SAT pass and
-    exact Quine–McCluskey on small residues. ``names`` orders the atoms (the model's order)."""
+    exact Quine–McCluskey on small residues. ``names`` orders the atoms (the model's order);
+    ``strength`` orders atoms of one predicate under different members' θ (`_Atoms`)."""
     t0 = time.perf_counter()
-    atoms = _Atoms(formula, names)
+    atoms = _Atoms(formula, names, strength)
     conv = _Converter(atoms, limits)
     stats = _Stats()
     try:
@@ -984,8 +1101,9 @@ def _kind_lookup(kinds: Mapping[str, str] | None) -> Any:
 def literal_text(
     lit: Literal, theta: Mapping[str, Any] | None = None, units: Mapping[str, str] | None = None
 ) -> str:
+    name, member = lit["predicate"], lit.get("member")
     body = " ".join(
-        [*lit["temporal"], lit["predicate"] + _theta_text(lit["predicate"], theta, units)]
+        [*lit["temporal"], atom_name(name, member) + _theta_text(name, theta, units, member)]
     )
     return ("¬" + body) if lit["negated"] else body
 
@@ -1039,12 +1157,13 @@ def describe(
     names: Sequence[str] | None = None,
     kinds: Mapping[str, str] | None = None,
     limits: CNFLimits = DEFAULT_LIMITS,
+    strength: Mapping[str, Mapping[int, float]] | None = None,
 ) -> dict[str, Any]:
     """The rules.json fields of one formula: formula, cnf, cnf_capped, rules, complexity
     (distinct condition / action predicates in the rules, #rules; from the tree when capped),
     trivial (≡ ⊤), contradiction (≡ ⊥) and the simplifier's statistics."""
     kind = _kind_lookup(kinds)
-    cnf = to_cnf(formula, names, limits)
+    cnf = to_cnf(formula, names, limits, strength)
     if cnf.clauses is None:
         rules, used, n_rules = [], _predicates_in(formula), None
     else:
@@ -1067,23 +1186,30 @@ def describe(
     }
 
 
-def member_conflicts(members: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+def member_conflicts(
+    members: Sequence[Mapping[str, Any]], qualify: Mapping[str, Sequence[int | None]] | None = None
+) -> list[dict[str, Any]]:
     """Why an ensemble that ∧-combines its members is ⊥: the atoms (predicate + temporal
-    operators) that some members force true and others force false (unit clauses of their
-    CNFs). Typically predicates whose values on the demonstrations hover around 0, so members
-    learned opposite signs. Empty when the contradiction comes from longer clauses."""
-    forced: dict[tuple[str, tuple[str, ...]], dict[bool, list[int]]] = {}
+    operators, read with the same θ) that some members force true and others force false (unit
+    clauses of their CNFs). Typically predicates whose values on the demonstrations hover
+    around 0, so members learned opposite signs. ``qualify``: predicate → per member, whose θ
+    the ensemble's atom reads (`member_atoms`); members with different θ never conflict.
+    Empty when the contradiction comes from longer clauses or from members that are ⊥
+    themselves (their ``contradiction`` flag)."""
+    forced: dict[tuple[str, int, tuple[str, ...]], dict[bool, list[int]]] = {}
     for m in members:
         for clause in m.get("cnf") or []:
             if len(clause) == 1:
                 lit = clause[0]
-                key = (lit["predicate"], tuple(lit["temporal"]))
+                owner = (qualify or {}).get(lit["predicate"])
+                theta_of = -1 if owner is None or owner[m["index"]] is None else owner[m["index"]]
+                key = (lit["predicate"], theta_of, tuple(lit["temporal"]))
                 forced.setdefault(key, {True: [], False: []})[not lit["negated"]].append(
                     m["index"]
                 )
     return [
         {"predicate": p, "temporal": list(t), "true_in": v[True], "false_in": v[False]}
-        for (p, t), v in sorted(forced.items())
+        for (p, _, t), v in sorted(forced.items())
         if v[True] and v[False]
     ]
 
@@ -1191,6 +1317,7 @@ def build_rules(
     thetas = _thetas(model)
     fid = fidelity(model, val_signals) if val_signals is not None else None
     member_formulas = [extract(model, m, names) for m in range(model.members)]
+    qualify = member_atoms(model, names)
     members = []
     for m, f in enumerate(member_formulas):
         entry = {
@@ -1200,14 +1327,20 @@ def build_rules(
             "theta": {k: spec["value"][m] for k, spec in thetas.items()},
         }
         members.append(entry)
-    ens_formula = _aggregate(member_formulas, model.ensemble.gate[0].detach(), model.ensemble.mode)
+    ens_formula = _aggregate(
+        [_member_formula(model, m, names, qualify) for m in range(model.members)],
+        model.ensemble.gate[0].detach(),
+        model.ensemble.mode,
+    )
     ensemble = {
-        **describe(ens_formula, names, kinds, limits),
+        **describe(ens_formula, names, kinds, limits, ensemble_theory(model, names)),
         "fidelity": fid["ensemble"] if fid else None,
         "theta": {k: spec["value"] for k, spec in thetas.items()},
     }
     if ensemble["contradiction"]:
-        ensemble["member_conflicts"] = member_conflicts(members)
+        ensemble["member_conflicts"] = member_conflicts(
+            members, dict(zip(names, qualify, strict=True))
+        )
     doc = {
         "schema_version": SCHEMA_VERSION,
         "scenario_type": str(checkpoint_meta.get("scenario_type", "unknown")),
@@ -1273,7 +1406,7 @@ def _formula_problem(node: Any) -> tuple[list[Any], str] | None:
         op = x["op"]
         if op not in _OPS:
             return path + ["op"], f"{op!r} is not one of {list(_OPS)}"
-        allowed = ("op", "name") if op == "pred" else ("op", "args")
+        allowed = ("op", "name", "member") if op == "pred" else ("op", "args")
         extra = [k for k in x if k not in allowed]
         if extra:
             return path, f"Additional properties are not allowed ({', '.join(map(repr, extra))})"
@@ -1282,6 +1415,9 @@ def _formula_problem(node: Any) -> tuple[list[Any], str] | None:
                 return path, "'name' is a required property"
             if not isinstance(x["name"], str) or not x["name"]:
                 return path + ["name"], f"{x['name']!r} is not a non-empty string"
+            member = x.get("member", 0)
+            if isinstance(member, bool) or not isinstance(member, int) or member < 0:
+                return path + ["member"], f"{member!r} is not an integer ≥ 0"
             continue
         if "args" not in x:
             return path, "'args' is a required property"
@@ -1390,7 +1526,14 @@ def _num(v: float) -> str:
     return f"{round(v, 3):g}" if abs(v) < 1e4 else f"{v:.4g}"
 
 
-def _theta_text(name: str, theta: Mapping[str, Any] | None, units: Mapping[str, str] | None) -> str:
+def _theta_text(
+    name: str,
+    theta: Mapping[str, Any] | None,
+    units: Mapping[str, str] | None,
+    member: int | None = None,
+) -> str:
+    """``[θ=…]`` of a predicate; θ given per member (a list) shows its range, or with
+    ``member`` that member's value."""
     if not theta:
         return ""
     keys = [k for k in theta if k.partition(".")[0] == name]
@@ -1400,6 +1543,8 @@ def _theta_text(name: str, theta: Mapping[str, Any] | None, units: Mapping[str, 
     for k in keys:
         v = theta[k]
         vs = [float(x) for x in v] if isinstance(v, list | tuple) else [float(v)]
+        if member is not None and len(vs) > member:
+            vs = [vs[member]]
         lo, hi = _num(min(vs)), _num(max(vs))
         val = lo if lo == hi else f"{lo}…{hi}"
         unit = (units or {}).get(k)
@@ -1417,7 +1562,10 @@ def render(
     def go(node: Formula) -> str:
         op = node["op"]
         if op == "pred":
-            return node["name"] + _theta_text(node["name"], theta, units)
+            member = node.get("member")
+            return atom_name(node["name"], member) + _theta_text(
+                node["name"], theta, units, member
+            )
         if op in ("not", "G", "F"):
             inner = go(node["args"][0])
             if node["args"][0]["op"] in ("and", "or"):

@@ -110,10 +110,11 @@ class Scorer:
     def explain(self, signals: np.ndarray, members: bool = True) -> list[list[Violation]]:
         """Per candidate, the crisp rules it violates (robustness < 0), worst first.
 
-        The ensemble's rules are checked with member 0's θ; with ``members`` each member's own
-        rules are checked with its own θ too. A formula that is a contradiction (⊥) is skipped:
-        its one rule "⊤ → ⊥" fails for every candidate alike and says nothing about any of
-        them (rules.json's ``member_conflicts`` says why an ensemble is ⊥).
+        The ensemble's rules read each predicate with the θ of the member the literal names
+        (``TurnLeft@m3``; a plain name: the θ all members share); with ``members`` each
+        member's own rules are checked with its own θ too. A formula that is a contradiction
+        (⊥) is skipped: its one rule "⊤ → ⊥" fails for every candidate alike and says nothing
+        about any of them (rules.json's ``member_conflicts`` says why an ensemble is ⊥).
         """
         from export import rules as rules_mod
 
@@ -121,13 +122,16 @@ class Scorer:
         values = self.predicate_values(signals)  # [N, M, T, P]
         names = list(self.predicate_names)
         out: list[list[Violation]] = [[] for _ in range(values.shape[0])]
-        groups = [(-1, doc["ensemble"], 0)]
+        groups = [(-1, doc["ensemble"])]
         if members:
-            groups += [(m["index"], m, m["index"]) for m in doc["members"]]
-        for member, entry, theta_of in groups:
+            groups += [(m["index"], m) for m in doc["members"]]
+        for member, entry in groups:
             if entry.get("contradiction"):
                 continue
-            per_pred = {n: values[:, theta_of, :, i] for i, n in enumerate(names)}  # [N, T]
+            if member < 0:  # name → [N, T] with member 0's θ, name@m<k> with member k's
+                per_pred = rules_mod.member_values(values, names)
+            else:
+                per_pred = {n: values[:, member, :, i] for i, n in enumerate(names)}
             for rule in entry.get("rules", []):
                 rob = rules_mod.rule_robustness(rule, per_pred)  # [N]
                 for i in np.flatnonzero(rob < 0):

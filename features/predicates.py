@@ -891,6 +891,20 @@ class PredicateLayer(nn.Module):
         self.theta_raw.copy_(self.theta)
         return self
 
+    def theta_monotone(self) -> dict[str, int]:
+        """Predicate → +1 / −1 where its value rises / falls with its θ at every input: the
+        single-term predicates tanh(a·x + c + b·θ) with one θ (sign of b). Predicates with
+        several terms or θ are not listed. The rules use it: ``p`` read with one member's θ
+        then implies ``p`` read with another's that it lies below of (export.rules)."""
+        one = len(self.theta_specs)
+        out = {}
+        general = set(self.special_pos.tolist()) if self.has_general else set()
+        for i, p in enumerate(self.predicates):
+            slot, b = int(self.bulk_theta[i]), float(self.bulk_b[i, 0])
+            if i not in general and len(p.thetas) == 1 and slot < one and b != 0.0:
+                out[p.name] = 1 if b > 0 else -1
+        return out
+
     def thetas(self) -> dict[str, dict[str, Any]]:
         """``"Pred.θ" → {value (a float, or a list over members), unit, init, range}``."""
         theta = self.theta.detach()

@@ -342,6 +342,20 @@ def test_catalogue_predicates_thetas_units_and_show_text() -> None:
     for m in range(2):
         values = {n: x[m, ..., i].detach().numpy() for i, n in enumerate(names)}
         assert np.array_equal(R.robustness(doc["members"][m]["formula"], values), crisp[m])
+    # … and the ensemble's with each member's: SafeTTC's atoms name the member whose θ they
+    # read (θ differ), the θ-free TrafficLightRed and the others (equal θ) stay shared atoms
+    ens = doc["ensemble"]["formula"]
+    nodes, stack = [], [ens]
+    while stack:
+        node = stack.pop()
+        nodes.append(node) if node["op"] == "pred" else stack.extend(node["args"])
+    assert {n.get("member") for n in nodes if n["name"] == "SafeTTC"} == {0, 1}
+    assert all("member" not in n for n in nodes if n["name"] != "SafeTTC")
+    per_member = x.permute(1, 0, 2, 3).detach().numpy()  # [B, M, T, P], as predicates.onnx
+    hard_score, _ = net(sig, hard=True)
+    assert np.array_equal(R.evaluate_all(ens, per_member, names), hard_score.detach().numpy())
+    assert "SafeTTC@m1[θ=3.5 s]" in R.render(ens, doc["ensemble"]["theta"], units)
+    R.validate(doc, exhaustive=True)  # the schema takes the member field too
 
 
 def test_unknown_predicate_kind_needs_an_override() -> None:
@@ -465,3 +479,67 @@ def test_contradictory_ensemble_names_the_atoms_its_members_disagree_on() -> Non
         text
     )
     assert "member_conflicts" not in doc["members"][0]
+
+
+def test_members_with_different_theta_do_not_contradict_each_other() -> None:
+    """F p at θ₀ and G ¬p at θ₁ are two propositions: members that force them are not a
+    contradiction when their θ differ, and are one when the θ agree."""
+    from features.catalogue import SIGNAL_NAMES
+    from features.predicates import PredicateLayer
+
+    names = ["SafeTTC", "Comfortable"]
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=2)
+    net = ScoringLogicNetwork(layer, members=2, temporal_layers=1, aggregation="tree", seed=0)
+    big = 10.0
+    with torch.no_grad():
+        net.temporal[0].gate.copy_(torch.tensor([[[0.0, big, 0.0]] * 2] * 2))  # F on both
+        # one pair (SafeTTC, Comfortable), ∧: member 0 F SafeTTC ∧ F Comfortable,
+        # member 1 ¬F SafeTTC ∧ F Comfortable
+        net.propositional.neg.copy_(torch.tensor([[[1.0, 1.0]], [[-1.0, 1.0]]]) * big)
+        net.propositional.gate.copy_(torch.tensor([[[big, 0.0]]] * 2))
+        net.ensemble.gate.copy_(torch.tensor([[[big, 0.0]]]))  # ∧ of the members
+    kinds = {"SafeTTC": "action", "Comfortable": "action"}
+    same = R.build_rules(net, {"scenario_type": "toy"}, kinds=kinds)
+    assert same["ensemble"]["contradiction"] is True  # equal θ: one atom, forced both ways
+    assert same["ensemble"]["member_conflicts"] == [
+        {"predicate": "SafeTTC", "temporal": ["F"], "true_in": [0], "false_in": [1]}
+    ]
+    with torch.no_grad():
+        layer.theta_raw[1, 0] += 0.5  # member 1 reads SafeTTC with another θ
+    other = R.build_rules(net, {"scenario_type": "toy"}, kinds=kinds)
+    ens = other["ensemble"]
+    assert ens["contradiction"] is False and "member_conflicts" not in ens
+    texts = sorted(r["text"] for r in ens["rules"])
+    assert texts == ["⊤ → F Comfortable", "⊤ → F SafeTTC@m0", "⊤ → ¬F SafeTTC@m1"]
+    R.validate(other)
+
+
+def test_a_monotone_predicate_orders_the_members_atoms() -> None:
+    """SafeTTC (ttc > θ) falls as θ rises: at a higher θ it implies itself at a lower one. So
+    of two members forcing F SafeTTC the higher θ's rule remains, and F SafeTTC at a low θ with
+    ¬F SafeTTC at a high one holds, where the other way round is ⊥."""
+    from features.catalogue import SIGNAL_NAMES
+    from features.predicates import PredicateLayer
+
+    names = ["SafeTTC", "Comfortable"]
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=2)
+    assert layer.theta_monotone()["SafeTTC"] == -1
+    net = ScoringLogicNetwork(layer, members=2, temporal_layers=1, aggregation="tree", seed=0)
+    big, kinds = 10.0, {"SafeTTC": "action", "Comfortable": "action"}
+    with torch.no_grad():
+        net.temporal[0].gate.copy_(torch.tensor([[[0.0, big, 0.0]] * 2] * 2))  # F on both
+        net.propositional.gate.copy_(torch.tensor([[[big, 0.0]]] * 2))  # ∧
+        net.ensemble.gate.copy_(torch.tensor([[[big, 0.0]]]))
+        layer.theta_raw[1, 0] += 0.5  # member 1: the higher θ of SafeTTC
+
+    def ensemble(signs: list[list[float]]) -> dict:
+        with torch.no_grad():
+            net.propositional.neg.copy_(torch.tensor(signs)[:, None, :] * big)
+        doc = R.build_rules(net, {"scenario_type": "toy"}, kinds=kinds)
+        R.validate(doc)
+        return doc["ensemble"]
+
+    both = ensemble([[1.0, 1.0], [1.0, 1.0]])
+    assert sorted(r["text"] for r in both["rules"]) == ["⊤ → F Comfortable", "⊤ → F SafeTTC@m1"]
+    assert ensemble([[1.0, 1.0], [-1.0, 1.0]])["contradiction"] is False  # F p@low ∧ ¬F p@high
+    assert ensemble([[-1.0, 1.0], [1.0, 1.0]])["contradiction"] is True  # ¬F p@low ∧ F p@high
