@@ -115,6 +115,10 @@ training:
   max_train_windows: 500       # per type (a seeded subset): keeps the default `dvc repro` ≤ 15 min on 2 cores
   max_eval_windows: 250        # val windows (and up to 2× as many negatives) scored each epoch
   theta_jitter: 0.05           # members start from θ_init ± 5 % of the range (own seeds)
+  sign_init: random            # negation signs at the start: random | data (each literal true on the demos on average).
+                               # data ends the ⊥ members (change_lane 10 → 0, stationary 10 → 0) but its members read
+                               # "at most one literal false", which discriminates less: val AUROC change_lane 0.735 → 0.756,
+                               # stationary 0.992 → 0.977, following 1.000 → 0.999, stopping 0.960 → 0.752 (measured)
   seed: 0
   device: auto                 # auto | cpu | cuda
   threads: 1                   # torch intra-op threads (2 threads on a busy 2-core box ran 25× slower: OpenMP spin-waits)

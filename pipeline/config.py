@@ -127,6 +127,11 @@ class TrainingConfig(_Section):
         250, ge=1, description="val windows (and 2× negatives) scored each epoch (None = all)"
     )
     theta_jitter: float = Field(0.05, ge=0, description="per-member θ init spread (× range)")
+    sign_init: Literal["data", "random"] = Field(
+        "random",
+        description="negation-gate signs at the start: each literal true on the training "
+        "demonstrations on average (data), or random",
+    )
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
     threads: int = Field(1, ge=1)

@@ -157,6 +157,46 @@ def load_data(
     return Data(as_t(train), as_t(val), as_t(neg), names)
 
 
+@torch.no_grad()
+def init_signs_from_data(
+    model: ScoringLogicNetwork, windows: torch.Tensor, samples: int = 256, seed: int = 0
+) -> torch.Tensor:
+    """``training.sign_init: data``: give every negation gate the sign that makes its literal
+    true on the demonstrations on average; the magnitudes stay random. Returns the mean atom
+    values [M, P] it went by.
+
+    With random signs, a member whose aggregation the β step turns into one big ∧ is a dense
+    2-CNF over all C(P, 2) pairs of random literals, unsatisfiable (⊥) unless training flips
+    signs; measured on the default run, change_lane's and stationary's members flipped none
+    and all 20 were ⊥. The mean over ``samples`` training windows of each member's last
+    temporal layer (its soft mix at the start) decides; exact zeros keep their random sign.
+    The price: the members' ∨ pairs then read "at most one literal false", which lets a plan
+    that breaks one predicate through, so AUROC can drop (stopping: 0.960 → 0.752; the
+    measurements are in params.yaml). Not the default for that reason.
+    """
+    gen = torch.Generator().manual_seed(seed)
+    pick = torch.randperm(len(windows), generator=gen)[:samples].to(windows.device)
+    x = _atoms(model, windows[pick])  # [M, P, B]
+    mean = x.mean(-1)  # [M, P]
+    sign = torch.sign(mean)
+    prop = model.propositional
+    for side, idx in ((0, prop.j), (1, prop.k)):
+        s = sign[:, idx]  # [M, C]
+        w = prop.neg[..., side]
+        prop.neg[..., side] = torch.where(s != 0, w.abs() * s, w)
+    return mean
+
+
+def _atoms(model: ScoringLogicNetwork, signals: torch.Tensor) -> torch.Tensor:
+    """The propositional layer's inputs: [B, T, S] → [M, P, B] (soft, no grad)."""
+    rows = getattr(model.predicates, "predicate_major", None)
+    x = (rows(signals) if rows is not None
+         else model.predicates(signals).permute(0, 3, 1, 2).contiguous())
+    for layer in model.temporal:
+        x = layer(x, model.hardness)
+    return x
+
+
 def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> dict:
     """Algorithm 1. Returns the model at the selected epoch (``training.select``), the history,
     ``best_epoch`` (the selected one) and ``loss_epoch`` (the best val loss: what the early stop
@@ -164,6 +204,8 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
     t = cfg.training
     torch.manual_seed(t.seed)
     model = build_model(cfg, data.names).to(device)
+    if t.sign_init == "data":
+        init_signs_from_data(model, data.train, seed=t.seed)
     opt = torch.optim.Adam(model.parameters(), lr=t.lr)
     gen = torch.Generator().manual_seed(t.seed)
     history: list[dict] = []
@@ -328,6 +370,7 @@ def run(
         "aggregation": t.aggregation,
         "seed": t.seed,
         "select": t.select,
+        "sign_init": t.sign_init,
         "max_epochs": t.max_epochs,
         "predicates": ",".join(data.names),
         "num_predicates": len(data.names),

@@ -180,3 +180,29 @@ def test_ablation_scales_the_papers_grid_to_our_lr_and_writes_the_table(
     table = (tmp_path / "ablation_stopping.md").read_text()
     assert "| α used | β used |" in table and table.count("\n| α |") == 2
     assert json.loads((tmp_path / "ablation_stopping.json").read_text())[1]["alpha"] == 1e-5
+
+
+def test_data_sign_init_makes_every_literal_true_on_the_demos_so_no_member_is_bottom() -> None:
+    """Random negation signs over all C(P, 2) pairs make a dense random 2-CNF, ⊥ once the β
+    step turns the aggregation into ∧; with the signs set from the demonstrations the
+    assignment "every atom as on the demos on average" satisfies every cluster."""
+    from export import rules as R
+    from training.train import init_signs_from_data
+
+    cfg = _cfg(**{"training.members": 4})
+    model = build_model(cfg, NAMES)
+    demos = _demos(64, seed=0)
+    before = model.propositional.neg.detach().clone()
+    mean = init_signs_from_data(model, demos, samples=32, seed=0)
+    neg = model.propositional.neg.detach()
+    j, k = model.propositional.j, model.propositional.k
+    for side, idx in ((0, j), (1, k)):
+        m = mean[:, idx]
+        assert torch.equal(torch.sign(neg[..., side])[m != 0], torch.sign(m)[m != 0])
+        assert torch.equal(neg[..., side].abs(), before[..., side].abs())  # magnitudes kept
+    with torch.no_grad():  # every aggregation gate ∧, as the β step makes it
+        model.aggregate.gate[..., 0] = 5.0
+        model.aggregate.gate[..., 1] = 0.0
+    kinds = dict.fromkeys(NAMES, "action")
+    for m in range(cfg.training.members):
+        assert R.describe(R.extract(model, m), NAMES, kinds)["contradiction"] is False
