@@ -41,6 +41,63 @@ class _Scores(nn.Module):
         return self.model(signals)
 
 
+SHIFT_FREE_MAX_HARDNESS = 40.0  # e^{±h·x} for x ∈ [−1, 1]: sums of 80 terms stay < 2e19
+
+
+class _InferenceScores(nn.Module):
+    """``model(signals)`` rearranged for onnxruntime: the same function (the export's parity
+    check holds it to 1e−5), about 30 % faster for 15 candidates at P = 83, M = 10
+    (benchmarks/bench_scorer.py).
+
+    * Time reversed and first ([T', M, P, N]): a reverse cumulative sum is then a plain
+      CumSum along axis 0, which onnxruntime runs 3× faster than the triangular MatMul that
+      training's layout needs (0.35 vs 1.1 ms for [80, 12450]).
+    * The temporal layers run member by member: each member's [T, P, N] block (400 KB at
+      N = 15, P = 83) stays in cache through the ~20 elementwise passes, where the whole
+      [T, M, P, N] tensor (4 MB) goes to memory on each.
+    * No max shift inside the exponentials: predicates and the temporal layers' outputs lie in
+      [−1, 1], so for h ≤ 40 e^{±h·x} neither overflows nor leaves float32's normal range,
+      and e^{−h·x} = 1 / e^{h·x}.
+    """
+
+    def __init__(self, model: ScoringLogicNetwork) -> None:
+        super().__init__()
+        self.model = model
+
+    @staticmethod
+    def applies(model: ScoringLogicNetwork) -> bool:
+        return (
+            hasattr(model.predicates, "predicate_major")
+            and 0 < model.hardness <= SHIFT_FREE_MAX_HARDNESS
+        )
+
+    def forward(self, signals: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m, h = self.model, self.model.hardness
+        rows = m.predicates.predicate_major(torch.flip(signals, [1]))  # [M, P, N, T'], reversed
+        x_all = rows.permute(0, 3, 1, 2)  # [M, T', P, N]: x_all[:, -1] is t = 0
+        out = []
+        for k in range(m.members):
+            x = x_all[k : k + 1]  # [1, T', P, N]
+            for layer in m.temporal:
+                g = layer.gate[k : k + 1].softmax(-1)  # [1, P, 3]: G, F, identity
+                up = torch.exp(x * h)  # weights of F (soft max); 1 / up those of G
+                down = torch.reciprocal(up)
+                if layer.last:  # t = 0: reductions over all steps
+                    always = (x * down).sum(1) / down.sum(1)  # [1, P, N]
+                    eventually = (x * up).sum(1) / up.sum(1)
+                    x = always * g[..., 0:1] + eventually * g[..., 1:2] + x[:, -1] * g[..., 2:3]
+                else:  # suffix t' ≥ t: a prefix sum of the reversed sequence
+                    always = torch.cumsum(x * down, 1) / torch.cumsum(down, 1)
+                    eventually = torch.cumsum(x * up, 1) / torch.cumsum(up, 1)
+                    x = (always * g[:, None, :, 0:1] + eventually * g[:, None, :, 1:2]
+                         + x * g[:, None, :, 2:3])
+            out.append(x)
+        x = torch.cat(out, 0)  # [M, P, N]
+        c = m.propositional(x.transpose(1, 2), h)  # [M, N, C]
+        member = m.aggregate(c, h)  # [M, N]
+        return m.ensemble(member.T[None], h)[0], member.T
+
+
 class _Predicates(nn.Module):
     def __init__(self, model: ScoringLogicNetwork) -> None:
         super().__init__()
@@ -131,7 +188,8 @@ def export(
     caps = np.array([sig.cap if sig.cap is not None else 10.0 for sig in SIGNALS], np.float32)[:s]
     example = torch.from_numpy(random_windows(3, steps, caps, seed))
     scorer, preds = out_dir / "scorer.onnx", out_dir / "predicates.onnx"
-    _export(_Scores(model), example, scorer, ["score", "member_scores"])
+    graph = _InferenceScores(model) if _InferenceScores.applies(model) else _Scores(model)
+    _export(graph, example, scorer, ["score", "member_scores"])
     _export(_Predicates(model), example, preds, ["predicates"])
     props = {
         "scenario_type": str(meta["scenario_type"]),

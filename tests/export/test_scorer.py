@@ -171,3 +171,33 @@ def test_explain_skips_a_contradictory_formula(exported, monkeypatch) -> None:
     why = scorer.explain(x)
     assert why[0] == [] and why[1] and all(v.member >= 0 for v in why[1])
     assert all("InDrivable" in v.rule for v in why[1])
+
+
+@pytest.mark.parametrize(("layers", "mode", "hardness"), [(1, "tree", 30.0), (3, "chain", 40.0)])
+def test_the_inference_graph_computes_the_trained_function(layers, mode, hardness) -> None:
+    """export.onnx._InferenceScores (time reversed and first, member by member, no max shift)
+    is the same function as the network, with random gates and inputs that saturate the
+    predicates (the no-shift exponentials at their largest)."""
+    from export.onnx import _InferenceScores
+    from features.predicates import PredicateLayer
+
+    names = ["InDrivable", "SafeTTC", "Comfortable", "TrafficLightRed", "LeadClose"]
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=3, jitter=0.05)
+    net = ScoringLogicNetwork(layer, members=3, temporal_layers=layers, hardness=hardness,
+                              aggregation=mode, seed=1).eval()
+    gen = torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        for t in net.temporal:
+            t.gate.copy_(3 * torch.randn(t.gate.shape, generator=gen))
+        net.propositional.gate.copy_(3 * torch.randn(net.propositional.gate.shape, generator=gen))
+        net.aggregate.gate.copy_(3 * torch.randn(net.aggregate.gate.shape, generator=gen))
+    assert _InferenceScores.applies(net)
+    x = torch.from_numpy(np.random.default_rng(4).uniform(-50, 50, (9, 80, len(SIGNAL_NAMES)))
+                         .astype(np.float32))
+    with torch.no_grad():
+        want, want_m = net(x)
+        got, got_m = _InferenceScores(net)(x)
+    assert want_m.std() > 0.01  # the members' scores vary: a real comparison
+    assert (got - want).abs().max() <= 1e-5 and (got_m - want_m).abs().max() <= 1e-5
+    net.hardness = 41.0  # beyond the no-shift range: the export keeps the training graph
+    assert not _InferenceScores.applies(net)
