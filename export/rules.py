@@ -298,10 +298,10 @@ def _eval(node: Formula, values: Mapping[str, np.ndarray], memo: dict) -> np.nda
         if op == "pred":
             name = _node_key(node)
             if name not in values:
+                name = node["name"]  # plain values: one θ for every member's atom (DESIGN §6)
+            if name not in values:
                 raise KeyError(
-                    f"robustness: no values for predicate {name!r} (given: {sorted(values)}"
-                    + ("; `member_values` gives each member's" if "member" in node else "")
-                    + ")"
+                    f"robustness: no values for predicate {name!r} (given: {sorted(values)})"
                 )
             out = values[name]
         else:
@@ -326,7 +326,9 @@ def _eval(node: Formula, values: Mapping[str, np.ndarray], memo: dict) -> np.nda
 
 def robustness(formula: Formula, values: Mapping[str, Any]) -> float | np.ndarray:
     """Hard (crisp) robustness at t = 0: ∧ / G = min, ∨ / F = max, ¬x = −x; G and F over
-    t' ≥ t. ``values``: predicate name → array [T] (returns a float) or [N, T] (returns [N])."""
+    t' ≥ t. ``values``: predicate name → array [T] (returns a float) or [N, T] (returns [N]).
+    An ensemble's atom ``P@mK`` reads ``values["P@mK"]`` (member K's θ, `member_values`), and
+    ``values["P"]`` where that is not given (one θ for all members: exact only if they agree)."""
     vals = {k: np.asarray(v) for k, v in values.items()}
     with _deep():
         out = np.asarray(_eval(formula, vals, {}))[..., 0]
