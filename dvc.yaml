@@ -81,6 +81,7 @@ stages:
         - export/rules.py
         - export/rules.schema.json
         - export/stage.py
+        - features/predicates.py
       outs:
         - models/${item}/scorer.onnx
         - models/${item}/predicates.onnx

@@ -892,17 +892,28 @@ class PredicateLayer(nn.Module):
         return self
 
     def theta_monotone(self) -> dict[str, int]:
-        """Predicate → +1 / −1 where its value rises / falls with its θ at every input: the
-        single-term predicates tanh(a·x + c + b·θ) with one θ (sign of b). Predicates with
-        several terms or θ are not listed. The rules use it: ``p`` read with one member's θ
-        then implies ``p`` read with another's that it lies below of (export.rules)."""
-        one = len(self.theta_specs)
+        """Predicate → +1 / −1 where its value rises / falls with its one θ at every input.
+
+        A term's margin is sign·weight·(lhs − const − coef·θ), so it moves with θ as
+        −sign·weight·coef; min (∧ over a clause's terms), max (∨ over clauses) and tanh keep a
+        common direction. Listed: the predicates with one θ whose θ-terms are all linear and
+        agree in direction (θ-free terms do not matter). Not listed: θ scaled by a signal or in
+        a braking distance, or terms that disagree. The rules use it: ``p`` read with one
+        member's θ implies ``p`` read with another's that it lies below of (export.rules).
+        """
         out = {}
-        general = set(self.special_pos.tolist()) if self.has_general else set()
-        for i, p in enumerate(self.predicates):
-            slot, b = int(self.bulk_theta[i]), float(self.bulk_b[i, 0])
-            if i not in general and len(p.thetas) == 1 and slot < one and b != 0.0:
-                out[p.name] = 1 if b > 0 else -1
+        for p in self.predicates:
+            if len(p.thetas) != 1 or p.scale <= 0:
+                continue
+            directions = set()
+            for term in (t for clause in p.clauses for t in clause if t.theta is not None):
+                slope = -term.sign * term.weight * term.coef
+                if term.kind in ("scaled", "stopping") or slope == 0:
+                    directions.add(0)
+                else:
+                    directions.add(1 if slope > 0 else -1)
+            if len(directions) == 1 and 0 not in directions:
+                out[p.name] = directions.pop()
         return out
 
     def thetas(self) -> dict[str, dict[str, Any]]:

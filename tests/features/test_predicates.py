@@ -377,3 +377,32 @@ def test_all_83_forward_backward_is_vectorised() -> None:
     print(f"P=83 B=32 T=80 forward+backward: {1e3 * median:.2f} ms (median of 30)")
     assert median < 0.05
     assert math.isfinite(layer.theta_raw.grad.abs().sum().item())
+
+
+def test_theta_monotone_directions_hold_on_every_input() -> None:
+    """The directions `PredicateLayer.theta_monotone` lists (the rules order members' atoms by
+    them): raising θ moves every listed predicate the listed way, at random inputs."""
+    from features.catalogue import SIGNAL_NAMES
+    from features.predicates import NAMES, PredicateLayer
+
+    layer = PredicateLayer(list(NAMES), SIGNAL_NAMES, members=2)
+    direction = layer.theta_monotone()
+    assert direction["InDrivable"] == 1 and direction["SafeTTC"] == -1
+    assert direction["NoCollision"] == -1  # several terms, one θ: min keeps the direction
+    for name in ("Comfortable", "CanStop", "ChangeLaneLeft", "TrafficLightRed"):
+        assert name not in direction  # several θ, braking distance, θ × signal, no θ
+    x = torch.from_numpy(np.random.default_rng(0).uniform(-30, 30, (64, 4, len(SIGNAL_NAMES)))
+                         .astype(np.float32))
+    x[..., list(SIGNAL_NAMES).index("collision")] = (x[..., 0] > 0).float()
+    slot = {n.partition(".")[0]: i for i, n in enumerate(layer.theta_names)}
+    with torch.no_grad():
+        lo, hi = layer.theta_lo, layer.theta_hi
+        layer.theta_raw[0] = lo + 0.3 * (hi - lo)  # member 0: low θ
+        layer.theta_raw[1] = lo + 0.7 * (hi - lo)  # member 1: high θ
+        v = layer(x)  # [M, B, T, P]
+    for i, name in enumerate(NAMES):
+        if name in direction:
+            assert name in slot
+            change = (v[1, ..., i] - v[0, ..., i]) * direction[name]
+            assert change.min() >= -1e-6, name
+            assert change.max() > 0, name  # and θ matters somewhere
