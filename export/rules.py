@@ -289,9 +289,19 @@ def _chain_key(node: Formula) -> tuple[str, ...] | None:
     return (*ops, _node_key(node)) if node["op"] == "pred" else None
 
 
-def _eval(node: Formula, values: Mapping[str, np.ndarray], memo: dict) -> np.ndarray:
+def _eval(
+    node: Formula, values: Mapping[str, np.ndarray], memo: dict, now: bool = False
+) -> np.ndarray:
+    """Robustness of ``node`` at every step ([..., T]), or with ``now`` at t = 0 only ([...]):
+    ∧ / ∨ / ¬ outside any temporal operator need nothing else, so they run on [N] instead of
+    [N, T] (an ensemble's tree has ~30,000 of them)."""
     op = node["op"]
     if op in ("pred", "G", "F"):
+        if now:  # G / F at t = 0: min / max over all steps, exactly the suffix's first value
+            if op == "pred":
+                return _eval(node, values, memo)[..., 0]
+            inner = _eval(node["args"][0], values, memo)
+            return inner.min(-1) if op == "G" else inner.max(-1)
         key = _chain_key(node)
         if key is not None and key in memo:
             return memo[key]
@@ -310,16 +320,16 @@ def _eval(node: Formula, values: Mapping[str, np.ndarray], memo: dict) -> np.nda
             memo[key] = out
         return out
     if op == "not":
-        return -_eval(node["args"][0], values, memo)
+        return -_eval(node["args"][0], values, memo, now)
     if op in ("and", "or"):
         args = node["args"]
         if not args:  # empty ∧ = ⊤, empty ∨ = ⊥
-            shape = next(iter(values.values())).shape if values else ()
-            return np.full(shape, np.inf if op == "and" else -np.inf)
+            shape = next(iter(values.values())).shape if values else (1,)
+            return np.full(shape[:-1] if now else shape, np.inf if op == "and" else -np.inf)
         reduce = np.minimum if op == "and" else np.maximum
-        out = _eval(args[0], values, memo)
+        out = _eval(args[0], values, memo, now)
         for a in args[1:]:
-            out = reduce(out, _eval(a, values, memo))
+            out = reduce(out, _eval(a, values, memo, now))
         return out
     raise ValueError(f"formula node with unknown op {op!r} (expected pred, not, G, F, and, or)")
 
@@ -331,7 +341,7 @@ def robustness(formula: Formula, values: Mapping[str, Any]) -> float | np.ndarra
     ``values["P"]`` where that is not given (one θ for all members: exact only if they agree)."""
     vals = {k: np.asarray(v) for k, v in values.items()}
     with _deep():
-        out = np.asarray(_eval(formula, vals, {}))[..., 0]
+        out = np.asarray(_eval(formula, vals, {}, now=True))
     return float(out) if out.ndim == 0 else out
 
 
