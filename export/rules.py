@@ -297,12 +297,19 @@ def _eval(
     [N, T] (an ensemble's tree has ~30,000 of them)."""
     op = node["op"]
     if op in ("pred", "G", "F"):
-        if now:  # G / F at t = 0: min / max over all steps, exactly the suffix's first value
-            if op == "pred":
-                return _eval(node, values, memo)[..., 0]
-            inner = _eval(node["args"][0], values, memo)
-            return inner.min(-1) if op == "G" else inner.max(-1)
         key = _chain_key(node)
+        if now:  # G / F at t = 0: min / max over all steps, exactly the suffix's first value
+            at0 = None if key is None else ("t=0", *key)
+            if at0 is not None and at0 in memo:
+                return memo[at0]
+            if op == "pred":
+                out = _eval(node, values, memo)[..., 0]
+            else:
+                inner = _eval(node["args"][0], values, memo)
+                out = inner.min(-1) if op == "G" else inner.max(-1)
+            if at0 is not None:
+                memo[at0] = out
+            return out
         if key is not None and key in memo:
             return memo[key]
         if op == "pred":
