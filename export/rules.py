@@ -1346,11 +1346,7 @@ def build_rules(
             "theta": {k: spec["value"][m] for k, spec in thetas.items()},
         }
         members.append(entry)
-    ens_formula = _aggregate(
-        [_member_formula(model, m, names, qualify) for m in range(model.members)],
-        model.ensemble.gate[0].detach(),
-        model.ensemble.mode,
-    )
+    ens_formula = extract(model, None, names)
     ensemble = {
         **describe(ens_formula, names, kinds, limits, ensemble_theory(model, names)),
         "fidelity": fid["ensemble"] if fid else None,
