@@ -1,7 +1,7 @@
 """Candidate trajectories for the scorers to choose from (DESIGN §7).
 
-Two proposers, both vectorised over candidates (the only Python loop is over the T time steps
-of the IDM integration, which is sequential by nature):
+Two proposers, both vectorised over candidates; the IDM integration, sequential in time by
+nature, is a compiled loop (`_idm_steps`, numba):
 
 * **PDM-style** (`pdm_proposals`): the route centre line ahead of the ego, shifted laterally by
   {−1, 0, +1} m, each followed by an IDM at a target speed of {0.2 … 1.0} × the speed limit
@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from features.geometry import MapIndex
@@ -45,6 +46,7 @@ IDM_DELTA = 4.0
 IDM_JERK_MPS3 = 4.0  # comfortable jerk limit of the acceleration command (nuPlan: 4.13) …
 EMERGENCY_JERK_MPS3 = 30.0  # … lifted when the IDM asks for more than its comfortable braking
 CORRIDOR_MARGIN_M = 0.3  # lateral clearance: an agent nearer than this is a leader
+LIGHT_RED, LIGHT_YELLOW = LIGHT_CODES["red"], LIGHT_CODES["yellow"]  # constants for numba
 
 
 @dataclass(frozen=True)
@@ -194,45 +196,70 @@ def _idm_rollout(
             np.abs(lat_ag[:, None, :] - lateral_m.T[:, :, None]) < reach[:, None, :]
         )
         back_s = s_ag - half_lon  # [T, A] the agent's rear along the line
+    else:
+        in_corridor = np.zeros((steps, n, 0), dtype=bool)
+        back_s = v_ag = np.zeros((steps, 0))
     stop_s, light = _stop_points(index, line, scene)
-    red = (light == LIGHT_CODES["red"]) | (light == LIGHT_CODES["yellow"])  # [T, L]
     s = np.zeros((n, steps))
     v = np.zeros((n, steps))
     acc = np.zeros((n, steps))
     v[:, 0], acc[:, 0] = max(ego.speed, 0.0), ego.accel
+    _idm_steps(s, v, acc, np.asarray(target_speed, dtype=np.float64), in_corridor,
+               np.ascontiguousarray(back_s, dtype=np.float64),
+               np.ascontiguousarray(v_ag, dtype=np.float64),
+               np.asarray(stop_s, dtype=np.float64), np.ascontiguousarray(light, dtype=np.int8),
+               dt)
+    return s, v, acc
+
+
+@njit(cache=True, nogil=True)
+def _idm_steps(s, v, acc, target, in_corridor, back_s, v_ag, stop_s, light, dt):
+    """The IDM integration of `_idm_rollout` in place on s, v, acc [N, T] (step 0 set),
+    compiled: a sequential loop over T of a few scalar operations per (proposal, agent) and
+    (proposal, stop line), where numpy paid ~40 array calls per step (5.6 of 14 ms per
+    re-plan of the ER closed loop, benchmarks/bench_simulation.py).
+
+    in_corridor [T, N, A], back_s / v_ag [T, A]: agents' rear arc length and speed along the
+    line; stop_s [L], light [T, L] status codes of the stop lines. The leader is the nearest
+    agent in the corridor whose rear is ahead of the front bumper (− 0.5 m), or a red light's
+    stop line, or a yellow one the IDM can still stop for.
+    """
+    n, steps = s.shape
+    red, yellow = LIGHT_RED, LIGHT_YELLOW
     sqrt_ab = 2.0 * np.sqrt(IDM_ACCEL_MPS2 * IDM_DECEL_MPS2)
     for t in range(steps - 1):
-        front = s[:, t] + EGO_FRONT_M  # [N]
-        gap = np.full(n, np.inf)
-        lead_v = np.zeros(n)
-        if a.num_agents:
-            ahead = in_corridor[t] & (back_s[t][None, :] > front[:, None] - 0.5)  # [N, A]
-            g = np.where(ahead, back_s[t][None, :] - front[:, None], np.inf)
-            j = g.argmin(1)
-            gap = g[np.arange(n), j]
-            lead_v = np.where(np.isfinite(gap), np.maximum(v_ag[t, j], 0.0), 0.0)
-        if len(stop_s):
-            # a red (or yellow one we can still stop for) light ahead of the front bumper
-            can_stop = (stop_s[None, :] - front[:, None]) > v[:, t, None] ** 2 / (
-                2 * IDM_DECEL_MPS2)
-            stop = red[t][None, :] & (stop_s[None, :] > front[:, None]) & (
-                (light[t][None, :] == LIGHT_CODES["red"]) | can_stop)
-            g = np.where(stop, stop_s[None, :] - front[:, None], np.inf).min(1)
-            lead_v = np.where(g < gap, 0.0, lead_v)
-            gap = np.minimum(gap, g)
-        vt = v[:, t]
-        # free-road term, floored so that slowing to a lower target speed is comfortable
-        free = np.maximum(1.0 - (vt / np.maximum(target_speed, 0.1)) ** IDM_DELTA, -1.0)
-        s_star = IDM_MIN_GAP_M + np.maximum(vt * IDM_HEADWAY_S + vt * (vt - lead_v) / sqrt_ab, 0)
-        interaction = np.where(np.isfinite(gap), (s_star / np.maximum(gap, 0.1)) ** 2, 0.0)
-        at = np.clip(IDM_ACCEL_MPS2 * (free - interaction), -IDM_MAX_DECEL_MPS2, IDM_ACCEL_MPS2)
-        jerk = np.where(at < -IDM_DECEL_MPS2, EMERGENCY_JERK_MPS3, IDM_JERK_MPS3) * dt
-        at = np.clip(at, acc[:, t] - jerk, acc[:, t] + jerk)
-        v_next = np.maximum(vt + at * dt, 0.0)
-        acc[:, t + 1] = np.where(v_next > 0, at, 0.0)
-        s[:, t + 1] = s[:, t] + 0.5 * (vt + v_next) * dt
-        v[:, t + 1] = v_next
-    return s, v, acc
+        for i in range(n):
+            vt = v[i, t]
+            front = s[i, t] + EGO_FRONT_M
+            gap = np.inf
+            lead_v = 0.0
+            for a in range(back_s.shape[1]):
+                if in_corridor[t, i, a] and back_s[t, a] > front - 0.5:
+                    g = back_s[t, a] - front
+                    if g < gap:
+                        gap = g
+                        lead_v = max(v_ag[t, a], 0.0)
+            stop_gap = np.inf
+            for k in range(len(stop_s)):
+                status = light[t, k]
+                ahead = stop_s[k] - front
+                if ahead > 0.0 and (status == red or (
+                        status == yellow and ahead > vt * vt / (2.0 * IDM_DECEL_MPS2))):
+                    stop_gap = min(stop_gap, ahead)
+            if stop_gap < gap:
+                gap, lead_v = stop_gap, 0.0
+            # free-road term, floored so that slowing to a lower target speed is comfortable
+            free = max(1.0 - (vt / max(target[i], 0.1)) ** IDM_DELTA, -1.0)
+            s_star = IDM_MIN_GAP_M + max(vt * IDM_HEADWAY_S + vt * (vt - lead_v) / sqrt_ab, 0.0)
+            interaction = (s_star / max(gap, 0.1)) ** 2 if np.isfinite(gap) else 0.0
+            at = min(max(IDM_ACCEL_MPS2 * (free - interaction), -IDM_MAX_DECEL_MPS2),
+                     IDM_ACCEL_MPS2)
+            jerk = (EMERGENCY_JERK_MPS3 if at < -IDM_DECEL_MPS2 else IDM_JERK_MPS3) * dt
+            at = min(max(at, acc[i, t] - jerk), acc[i, t] + jerk)
+            v_next = max(vt + at * dt, 0.0)
+            acc[i, t + 1] = at if v_next > 0 else 0.0
+            s[i, t + 1] = s[i, t] + 0.5 * (vt + v_next) * dt
+            v[i, t + 1] = v_next
 
 
 def _lateral_profile(ego_lateral: float, target: np.ndarray, steps: int, dt: float) -> np.ndarray:

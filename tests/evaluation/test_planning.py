@@ -93,6 +93,19 @@ def test_idm_stops_behind_a_stopped_lead_and_for_a_red_light(index) -> None:
     assert front.max() < -10.0 and front.max() > -20.0  # the connector starts at x = -10
 
 
+def test_idm_stops_for_a_yellow_light_only_where_it_comfortably_can(index) -> None:
+    node = index.map.node_of(C_STRAIGHT_L, connector=True)
+    yellow = {int(node): np.full(T, LIGHT_CODES["yellow"], np.int8)}
+    scene = Scene(index, AgentTracks.empty(T), DT, lights=yellow)
+    # 31 m before the stop line at 10 m/s (braking distance at 3 m/s² ≈ 17 m): it stops
+    plans, grid = pdm_proposals(scene, ego_at(-45.0, 10.0), None, 15)
+    assert (plans.x[grid[:, 1] == 0.0] - X0 + EGO_FRONT_M).max() < -10.0
+    # 6 m before it at 10 m/s: it cannot stop comfortably and goes on
+    plans, grid = pdm_proposals(scene, ego_at(-20.0, 10.0), None, 15)
+    fast = (grid[:, 1] == 0.0) & (grid[:, 0] == 1.0)
+    assert (plans.x[fast, -1] - X0 + EGO_FRONT_M > 0.0).all()
+
+
 def test_at_proposals_hold_speed_after_their_duration(index) -> None:
     scene = Scene(index, AgentTracks.empty(T), DT)
     plans, grid = at_proposals(scene, ego_at(-55.0, 5.0), None, 15)
