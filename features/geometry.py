@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from numba import njit
 from scipy.spatial import cKDTree
 
 from etl.nuplan_map import HEADING_STEP_M, NuPlanMap, Region
@@ -1066,35 +1067,75 @@ class _RegionGrid:
         self.normals = [np.r_[v, 0.0] for v in (*normal_a.T, *normal_b.T)]
 
     def signed_distance(self, p: np.ndarray, cap: float) -> np.ndarray:
-        grid = self.grid
-        code = grid.lookup(p)
-        out = np.where(code == _INSIDE, cap, -cap)
-        for t, sel, row in grid.tiers(code):
-            # candidates slot-major, [K, n]: the min over a point's candidates then runs along
-            # the leading axis (vectorised over points, where a short last axis loops per row);
-            # only points in crossed cells need to know which segment is the nearest. As intp,
-            # the five gathers below skip a conversion of the int32 table each.
-            ids = grid.tables[t][row].T.astype(np.intp, order="C")
-            q = p[sel]
-            d2, tt = _point_segment(q[:, 0], q[:, 1], *(np.take(c, ids) for c in self.cols))
-            side = grid.sides[t][row].astype(np.float64)
-            crossed = np.flatnonzero(side == 0)
-            if len(crossed):
-                j = np.argmin(d2[:, crossed], axis=0)
-                side[crossed] = self._side(q[crossed], ids[j, crossed], tt[j, crossed])
-            out[sel] = np.clip(side * np.sqrt(d2.min(axis=0)), -cap, cap)
+        """Signed distances [P] of local points p [P, 2], clipped to ±cap: one compiled pass
+        over the points (`_region_distance`), per point its cell's candidate segments."""
+        g = self.grid
+        if not hasattr(self, "_packed"):
+            # the tier tables as one flat id array (rows of tier t start at base[t], width[t]
+            # apart) and their sides likewise, for the compiled kernel
+            width = np.array([t.shape[1] for t in g.tables], dtype=np.int64)
+            rows = np.array([len(t) for t in g.tables], dtype=np.int64)
+            base = np.r_[0, np.cumsum(rows * width)[:-1]].astype(np.int64)
+            side_base = np.r_[0, np.cumsum(rows)[:-1]].astype(np.int64)
+            ids = np.concatenate([t.ravel() for t in g.tables]).astype(np.int64)
+            sides = np.concatenate(g.sides).astype(np.int64)
+            self._packed = (base, width, side_base, ids, sides)
+        out = np.empty(len(p))
+        _region_distance(np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]),
+                         1.0 / g.cell, g.nx, g.ny, g.px, g.page_table, g.codes, *self._packed,
+                         *self.cols, *self.normals, float(cap), out)
         return out
 
-    def _side(self, q: np.ndarray, k: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """+1 inside, -1 outside, from the nearest segment k at parameter t: the side of the
-        oriented segment, or at a vertex that of the sum of its edges' inward normals."""
-        ax, ay, dx, dy, _ = (c[k] for c in self.cols)
-        nax, nay, nbx, nby = (c[k] for c in self.normals)
-        wx, wy = q[:, 0] - ax, q[:, 1] - ay
-        value = np.where(t <= 0.0, wx * nax + wy * nay,
-                         np.where(t >= 1.0, (wx - dx) * nbx + (wy - dy) * nby,
-                                  dx * wy - dy * wx))
-        return np.where(value > 0, 1.0, -1.0)
+
+@njit(cache=True, nogil=True)
+def _region_distance(px, py, inv_cell, nx, ny, pages_x, page_table, codes, base, width,
+                     side_base, ids, sides, ax, ay, dx, dy, inv, nax, nay, nbx, nby, cap, out):
+    """`_RegionGrid.signed_distance` per point: the cell code (`_SegmentGrid.lookup`), the
+    nearest of the cell's candidate segments (`_point_segment`, same operations in the same
+    order, so the same float64 results), the side from the cell (or, in a cell the edge
+    crosses, from that segment: `_RegionGrid._side`), clipped to ±cap. Cells without
+    candidates give +cap inside and -cap outside."""
+    tier_mask = (1 << _TIER_BITS) - 1
+    for i in range(len(px)):
+        ix = int(px[i] * inv_cell)
+        iy = int(py[i] * inv_cell)
+        if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+            out[i] = -cap
+            continue
+        page = page_table[(iy >> _PAGE_BITS) * pages_x + (ix >> _PAGE_BITS)]
+        local = ((iy & (_PAGE - 1)) << _PAGE_BITS) | (ix & (_PAGE - 1))
+        code = codes[(page << 2 * _PAGE_BITS) | local] if page >= 0 else page
+        if code < 0:
+            out[i] = cap if code == _INSIDE else -cap
+            continue
+        tier, row = code & tier_mask, code >> _TIER_BITS
+        start = base[tier] + row * width[tier]
+        best, best_k, best_t = np.inf, -1, 0.0
+        for j in range(start, start + width[tier]):
+            k = ids[j]
+            wx = px[i] - ax[k]
+            wy = py[i] - ay[k]
+            t = wx * dx[k]
+            t += wy * dy[k]
+            t *= inv[k]
+            t = min(max(t, 0.0), 1.0)
+            wx -= t * dx[k]
+            wy -= t * dy[k]
+            d2 = wx * wx + wy * wy
+            if d2 < best:
+                best, best_k, best_t = d2, k, t
+        side = float(sides[side_base[tier] + row])
+        if side == 0.0:  # the edge crosses the cell: the side of the nearest segment
+            k, t = best_k, best_t
+            wx, wy = px[i] - ax[k], py[i] - ay[k]
+            if t <= 0.0:
+                value = wx * nax[k] + wy * nay[k]
+            elif t >= 1.0:
+                value = (wx - dx[k]) * nbx[k] + (wy - dy[k]) * nby[k]
+            else:
+                value = dx[k] * wy - dy[k] * wx
+            side = 1.0 if value > 0 else -1.0
+        out[i] = min(max(side * np.sqrt(best), -cap), cap)
 
 
 # ------------------------------------------------------------------------------ geometry kit
