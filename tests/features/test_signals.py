@@ -9,6 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
+from agent_signals_reference import agent_signals
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from tiny_town import C_STRAIGHT_L, NAME, VERSION, X0, Y0, town_layers
 
 from etl.nuplan_map import load_map
@@ -22,6 +25,9 @@ from features.signals import (
     AgentTracks,
     Plans,
     Scene,
+    _agent_signals,
+    _kinematics,
+    _map_signals,
     footprint_corners,
     signals_for,
 )
@@ -237,6 +243,30 @@ def test_signals_do_not_depend_on_the_order_of_the_agents(index: MapIndex) -> No
     sig_a, sig_b = signals_for(Scene(index, a, DT), p), signals_for(Scene(index, b, DT), p)
     # equal up to float32 summation order (lane_traffic_speed averages vehicles in order)
     np.testing.assert_allclose(sig_a, sig_b, rtol=1e-6, atol=1e-6)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**16), count=st.integers(1, 40), n=st.integers(1, 4))
+def test_agent_kernel_equals_the_numpy_reference(index: MapIndex, seed, count, n) -> None:
+    """The compiled ego-vs-agent kernel against the numpy implementation it replaced
+    (tests/features/agent_signals_reference.py): the same value in every channel, bit for bit,
+    for random agents of every category around random (bent, offset, fast or slow) plans."""
+    rng = np.random.default_rng(seed)
+    speed = rng.uniform(0.0, 15.0, n)
+    ego_x = -55 + np.outer(speed, TIME)
+    bend = rng.uniform(-2, 2, n)[:, None] * np.sin(TIME / 4.0)[None]
+    y = -1.75 + rng.uniform(-2, 2, n)[:, None] + bend
+    many = [plan(ego_x[i], y[i]) for i in range(n)]
+    p = Plans(*(np.concatenate([getattr(q, f) for q in many]) for f in Plans.__dataclass_fields__))
+    scene = Scene(index, _random_agents(rng, count, ego_x.ravel()), DT)
+    got = np.full((n, T, NUM_SIGNALS), np.nan, np.float32)
+    ctx = _kinematics(p, DT, got)
+    _map_signals(scene, p, ctx, got)
+    want = got.copy()
+    agent_signals(scene, p, ctx, want)
+    _agent_signals(scene, p, ctx, got)
+    for k, name in enumerate(SIGNAL_NAMES):
+        np.testing.assert_array_equal(got[..., k], want[..., k], err_msg=name)
 
 
 def _overlap(x: np.ndarray, v: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
