@@ -42,7 +42,7 @@ import logging
 import time
 import weakref
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -389,16 +389,11 @@ class MapIndex:
         count = len(p)
         heading = (None if heading_rad is None else
                    np.broadcast_to(np.asarray(heading_rad, dtype=np.float64), (count,)))
-        seg = np.full(count, -1, dtype=np.int64)  # the chosen node's nearest segment
-        t = np.zeros(count)
-        ties = []  # corridor entries of the points that several corridors hold, every tier
-        for sel, ids in self._grid.candidates(self._grid.lookup(p)):
-            seg[sel], t[sel], (row, *entries) = self._pick(p[sel], ids)
-            ties.append((sel[row], *entries))
-        if ties:
-            point, *entries = (np.concatenate(column) for column in zip(*ties, strict=True))
-            if len(point):
-                at, seg[at], t[at] = self._break_tie(heading, point, *entries)
+        seg = np.empty(count, dtype=np.int64)  # the chosen node's nearest segment (-1: none)
+        t = np.empty(count)
+        point, *entries = self._pick(p, seg, t)
+        if len(point):
+            at, seg[at], t[at] = self._break_tie(heading, point, *entries)
         in_lane = seg >= 0
         k = np.maximum(seg, 0)
         node = np.where(in_lane, self._seg_node[k], -1)
@@ -423,23 +418,23 @@ class MapIndex:
                        lane_heading=np.where(ok, lane_heading, np.nan),
                        sample=np.where(ok, sample, -1))
 
-    def _pick(self, p: np.ndarray, ids: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
-        """For points p [n, 2] and their candidate segments ids [n, K]: the nearest segment in
-        a corridor that holds the point (-1: none) and its parameter t; and, for `_break_tie`,
-        the corridor entries (row, segment, d², t) [M] of the rows that several corridors
-        hold."""
-        ids = ids.astype(np.intp)  # the gathers below would each convert the int32 table
-        ax, ay, dx, dy, inv, half2 = (np.take(c, ids) for c in self._seg_cols)
-        d2, t = _point_segment(p[:, :1], p[:, 1:], ax, ay, dx, dy, inv)  # [n, K]
-        inside = d2 <= half2  # in that segment's node's corridor
-        rows = np.arange(len(p))
-        k = np.argmin(np.where(inside, d2, np.inf), axis=1)
-        seg = np.where(inside[rows, k], ids[rows, k], -1)
-        node = np.take(self._seg_node_pad, ids)
-        several = (inside & (node != node[rows, k][:, None])).any(axis=1)
-        row, col = np.nonzero(inside & several[:, None])  # row-major: by row, then node
-        return seg, t[rows, k], (row, ids[row, col], d2[row, col], t[row, col])
+    def _pick(self, p: np.ndarray, seg: np.ndarray, t: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For local points p [P, 2]: into seg, t [P] the nearest candidate segment whose
+        node's corridor holds the point (-1: none) and its parameter; returns, for
+        `_break_tie`, the corridor entries (point, segment, d², t) [M] of the points that
+        several corridors hold, grouped by point, each point's in candidate order (by node).
+        Compiled: `_lane_pick`."""
+        args = (np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]),
+                *self._grid.kernel_args(), *self._seg_cols, self._seg_node_pad, seg, t)
+        size = 4 * len(p)  # ties are few: a point in two or three corridors
+        while True:
+            ties = (np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size),
+                    np.empty(size))
+            n = _lane_pick(*args, *ties)
+            if n <= size:
+                return tuple(v[:n] for v in ties)
+            size = n
 
     def _break_tie(self, heading: np.ndarray | None, point: np.ndarray, seg: np.ndarray,
                    d2: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -910,33 +905,22 @@ class _SegmentGrid:
         for t, sides in enumerate(self.sides):
             sides[row[tier == t]] = side[tier == t]
 
-    def lookup(self, p: np.ndarray) -> np.ndarray:
-        """int32[P] codes of the cells of local points p [P, 2]. Truncation is floor on the
-        map and its margin, which have non-negative local coordinates."""
-        ix = (p[:, 0] * (1.0 / self.cell)).astype(np.int64)
-        iy = (p[:, 1] * (1.0 / self.cell)).astype(np.int64)
-        out = (ix < 0) | (iy < 0) | (ix >= self.nx) | (iy >= self.ny)
-        if out.any():
-            ix[out], iy[out] = 0, 0
-        page = self.page_table[(iy >> _PAGE_BITS) * self.px + (ix >> _PAGE_BITS)]
-        local = ((iy & (_PAGE - 1)) << _PAGE_BITS) | (ix & (_PAGE - 1))
-        code = np.where(page >= 0, self.codes[(np.maximum(page, 0) << 2 * _PAGE_BITS) | local],
-                        page)
-        code[out] = _OUTSIDE
-        return code
+    def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tier tables for compiled kernels: (base [tiers], width [tiers], ids), the rows
+        of tier t in one flat int64 array from base[t], width[t] apart."""
+        if not hasattr(self, "_packed"):
+            width = np.array([t.shape[1] for t in self.tables], dtype=np.int64)
+            rows = np.array([len(t) for t in self.tables], dtype=np.int64)
+            base = np.r_[0, np.cumsum(rows * width)[:-1]].astype(np.int64)
+            ids = np.concatenate([t.ravel() for t in self.tables]).astype(np.int64)
+            self._packed = (base, width, ids)
+        return self._packed
 
-    def candidates(self, code: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Per tier: (point indices [n], candidate segment ids [n, K]) of the listed cells."""
-        for t, sel, row in self.tiers(code):
-            yield sel, self.tables[t][row]
-
-    def tiers(self, code: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-        """Per tier with points: (tier, point indices [n], table rows [n])."""
-        unlisted = len(self.tables)  # a tier past the last one
-        tier = np.where(code >= 0, code & ((1 << _TIER_BITS) - 1), unlisted)
-        for t in np.flatnonzero(np.bincount(tier, minlength=unlisted + 1)[:unlisted]):
-            sel = np.flatnonzero(tier == t)
-            yield int(t), sel, code[sel] >> _TIER_BITS
+    def kernel_args(self) -> tuple:
+        """The arguments of `_cell_code` after the point and of the tier lookup after it:
+        (1 / cell, nx, ny, pages in x, page table, codes, base, width, ids)."""
+        return (1.0 / self.cell, self.nx, self.ny, self.px, self.page_table, self.codes,
+                *self.packed())
 
 
 def _candidates(a: np.ndarray, b: np.ndarray, group: np.ndarray, radius: float | np.ndarray,
@@ -1070,41 +1054,41 @@ class _RegionGrid:
         """Signed distances [P] of local points p [P, 2], clipped to ±cap: one compiled pass
         over the points (`_region_distance`), per point its cell's candidate segments."""
         g = self.grid
-        if not hasattr(self, "_packed"):
-            # the tier tables as one flat id array (rows of tier t start at base[t], width[t]
-            # apart) and their sides likewise, for the compiled kernel
-            width = np.array([t.shape[1] for t in g.tables], dtype=np.int64)
-            rows = np.array([len(t) for t in g.tables], dtype=np.int64)
-            base = np.r_[0, np.cumsum(rows * width)[:-1]].astype(np.int64)
-            side_base = np.r_[0, np.cumsum(rows)[:-1]].astype(np.int64)
-            ids = np.concatenate([t.ravel() for t in g.tables]).astype(np.int64)
-            sides = np.concatenate(g.sides).astype(np.int64)
-            self._packed = (base, width, side_base, ids, sides)
+        if not hasattr(self, "_sides"):  # the sides of the tier rows, as the ids are packed
+            self._side_base = np.r_[0, np.cumsum([len(t) for t in g.tables])[:-1]].astype(
+                np.int64)
+            self._sides = np.concatenate(g.sides).astype(np.int64)
         out = np.empty(len(p))
         _region_distance(np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]),
-                         1.0 / g.cell, g.nx, g.ny, g.px, g.page_table, g.codes, *self._packed,
-                         *self.cols, *self.normals, float(cap), out)
+                         *g.kernel_args(), self._side_base, self._sides, *self.cols,
+                         *self.normals, float(cap), out)
         return out
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _cell_code(x, y, inv_cell, nx, ny, pages_x, page_table, codes):
+    """`_SegmentGrid.lookup` of one local point."""
+    ix = int(x * inv_cell)
+    iy = int(y * inv_cell)
+    if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+        return _OUTSIDE
+    page = page_table[(iy >> _PAGE_BITS) * pages_x + (ix >> _PAGE_BITS)]
+    if page < 0:
+        return page
+    return codes[(page << 2 * _PAGE_BITS) | ((iy & (_PAGE - 1)) << _PAGE_BITS) | (ix & (_PAGE - 1))]
+
+
 @njit(cache=True, nogil=True)
-def _region_distance(px, py, inv_cell, nx, ny, pages_x, page_table, codes, base, width,
-                     side_base, ids, sides, ax, ay, dx, dy, inv, nax, nay, nbx, nby, cap, out):
+def _region_distance(px, py, inv_cell, nx, ny, pages_x, page_table, codes, base, width, ids,
+                     side_base, sides, ax, ay, dx, dy, inv, nax, nay, nbx, nby, cap, out):
     """`_RegionGrid.signed_distance` per point: the cell code (`_SegmentGrid.lookup`), the
     nearest of the cell's candidate segments (`_point_segment`, same operations in the same
     order, so the same float64 results), the side from the cell (or, in a cell the edge
-    crosses, from that segment: `_RegionGrid._side`), clipped to ±cap. Cells without
-    candidates give +cap inside and -cap outside."""
+    crosses, from that segment), clipped to ±cap. Cells without candidates give +cap inside
+    and -cap outside."""
     tier_mask = (1 << _TIER_BITS) - 1
     for i in range(len(px)):
-        ix = int(px[i] * inv_cell)
-        iy = int(py[i] * inv_cell)
-        if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-            out[i] = -cap
-            continue
-        page = page_table[(iy >> _PAGE_BITS) * pages_x + (ix >> _PAGE_BITS)]
-        local = ((iy & (_PAGE - 1)) << _PAGE_BITS) | (ix & (_PAGE - 1))
-        code = codes[(page << 2 * _PAGE_BITS) | local] if page >= 0 else page
+        code = _cell_code(px[i], py[i], inv_cell, nx, ny, pages_x, page_table, codes)
         if code < 0:
             out[i] = cap if code == _INSIDE else -cap
             continue
@@ -1136,6 +1120,71 @@ def _region_distance(px, py, inv_cell, nx, ny, pages_x, page_table, codes, base,
                 value = dx[k] * wy - dy[k] * wx
             side = 1.0 if value > 0 else -1.0
         out[i] = min(max(side * np.sqrt(best), -cap), cap)
+
+
+@njit(cache=True, nogil=True)
+def _lane_pick(px, py, inv_cell, nx, ny, pages_x, page_table, codes, base, width, ids, ax, ay,
+               dx, dy, inv, half2, seg_node, seg, t_out, tie_point, tie_seg, tie_d2, tie_t):
+    """`MapIndex._pick` per point: of the cell's candidate segments, the nearest one whose
+    corridor holds the point (d² ≤ half², `_point_segment`'s operations; the first on ties),
+    else -1 with the first candidate's t. Where corridors of other nodes hold the point too,
+    every holding candidate is written to the tie arrays (as long as they have room); returns
+    how many there are."""
+    tier_mask = (1 << _TIER_BITS) - 1
+    n_ties = 0
+    for i in range(len(px)):
+        seg[i], t_out[i] = -1, 0.0
+        code = _cell_code(px[i], py[i], inv_cell, nx, ny, pages_x, page_table, codes)
+        if code < 0:
+            continue
+        tier, row = code & tier_mask, code >> _TIER_BITS
+        start = base[tier] + row * width[tier]
+        stop = start + width[tier]
+        best, best_k, best_t, first_t = np.inf, -1, 0.0, 0.0
+        for j in range(start, stop):
+            k = ids[j]
+            d2, t = _point_segment_1(px[i], py[i], ax[k], ay[k], dx[k], dy[k], inv[k])
+            if j == start:
+                first_t = t
+            if d2 <= half2[k] and d2 < best:
+                best, best_k, best_t = d2, k, t
+        if best_k < 0:
+            t_out[i] = first_t
+            continue
+        seg[i], t_out[i] = best_k, best_t
+        several = False
+        for j in range(start, stop):
+            k = ids[j]
+            if seg_node[k] != seg_node[best_k]:
+                d2, t = _point_segment_1(px[i], py[i], ax[k], ay[k], dx[k], dy[k], inv[k])
+                if d2 <= half2[k]:
+                    several = True
+                    break
+        if not several:
+            continue
+        for j in range(start, stop):
+            k = ids[j]
+            d2, t = _point_segment_1(px[i], py[i], ax[k], ay[k], dx[k], dy[k], inv[k])
+            if d2 <= half2[k]:
+                if n_ties < len(tie_point):
+                    tie_point[n_ties], tie_seg[n_ties] = i, k
+                    tie_d2[n_ties], tie_t[n_ties] = d2, t
+                n_ties += 1
+    return n_ties
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _point_segment_1(px, py, ax, ay, dx, dy, inv):
+    """`_point_segment` of one point and one segment: (d², t), the same operations."""
+    wx = px - ax
+    wy = py - ay
+    t = wx * dx
+    t += wy * dy
+    t *= inv
+    t = min(max(t, 0.0), 1.0)
+    wx -= t * dx
+    wy -= t * dy
+    return wx * wx + wy * wy, t
 
 
 # ------------------------------------------------------------------------------ geometry kit
