@@ -121,7 +121,10 @@ training:
                                # stationary 0.992 → 0.977, following 1.000 → 0.999, stopping 0.960 → 0.752 (measured)
   seed: 0
   device: auto                 # auto | cpu | cuda
-  threads: 1                   # torch intra-op threads (2 threads on a busy 2-core box ran 25× slower: OpenMP spin-waits)
+  threads: 2                   # torch intra-op threads. `dvc repro` runs one stage at a time, and 2 threads on 2 idle cores
+                               # train a type in 37 s against 46–63 s with 1 (following, turn; measured). Use 1 when stages
+                               # share the cores (`dvc queue start -j 2`, a busy box): there 2 threads spin-wait in OpenMP
+                               # and a step ran 3× slower than on idle cores, slower than with 1 thread (measured)
   experiment: flora            # MLflow experiment
 
 critic:                        # neural-critic baseline (NC): a re-creation trained on the same windows
@@ -132,7 +135,7 @@ critic:                        # neural-critic baseline (NC): a re-creation trai
   patience: 5
   max_train_windows: 2000      # positives per type; negatives are the train perturbations of data/negatives
   seed: 0
-  threads: 1
+  threads: 2                   # as training.threads: 2 idle cores train a type's critic in 23–25 s against 30–32 s (following)
 
 evaluation:
   proposals:
