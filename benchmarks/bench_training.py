@@ -105,7 +105,7 @@ def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool) -> 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=10)
-    ap.add_argument("--threads", type=int, default=2, help="torch threads (the target is for 2 cores)")
+    ap.add_argument("--threads", type=int, default=2, help="torch threads (target: 2 cores)")
     ap.add_argument("--naive-steps", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
