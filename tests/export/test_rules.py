@@ -545,3 +545,20 @@ def test_a_monotone_predicate_orders_the_members_atoms() -> None:
     assert sorted(r["text"] for r in both["rules"]) == ["⊤ → F Comfortable", "⊤ → F SafeTTC@m1"]
     assert ensemble([[1.0, 1.0], [-1.0, 1.0]])["contradiction"] is False  # F p@low ∧ ¬F p@high
     assert ensemble([[-1.0, 1.0], [1.0, 1.0]])["contradiction"] is True  # ¬F p@low ∧ F p@high
+
+
+@pytest.mark.parametrize(
+    ("shape", "where"),
+    [((4, 80, 3), "member_values"), ((4, 2, 80, 5), "member_values"), ((4, 80), "evaluate_all")],
+)
+def test_predicate_values_of_the_wrong_shape_are_named_in_the_error(shape, where) -> None:
+    names = ["P1", "P2", "P3"]
+    fn = R.member_values if where == "member_values" else (
+        lambda x, n: R.evaluate_all(R.pred("P1"), x, n))
+    with pytest.raises(ValueError, match=rf"{where}: predicate values of shape \(.*\), expected"):
+        fn(np.zeros(shape, np.float32), names)
+    if where == "member_values":  # the right shape gives every member's atom and the plain name
+        values = R.member_values(np.zeros((4, 2, 80, 3), np.float32), names)
+        assert set(values) == {"P1", "P2", "P3", *(R.atom_name(n, m) for n in names
+                                                   for m in range(2))}
+        assert all(v.shape == (4, 80) for v in values.values())
