@@ -4,6 +4,7 @@ scoring and simulation. One process, one thread (onnxruntime and numpy):
 
     .venv/bin/python benchmarks/bench_simulation.py [--scenarios 3] [--scenario-type stopping]
 
+Each scene is warmed up first (a short untimed run per scorer: map grids, compiled kernels).
 Scenarios are 15 s from the synthetic logs of params.yaml (paths.logs) and the scorers are the
 type's exported models (paths.models): run `dvc repro` first. Where a model is missing an
 untrained SLN of the type's predicates is exported on the fly (same graph size, same latency).
@@ -76,6 +77,12 @@ def main() -> None:
         scene = log_scene(log, m, f0, steps + horizon, ids, 1.0 / cfg.etl.hz)
         e = log.ego.slice(f0, 1).row(0, named=True)
         ego = EgoState(e["x"], e["y"], e["heading"], e["v_lon"], e["a_lon"])
+        # warm-up, untimed: the map's lane and region grids are built on first use (~1.7 s
+        # per map, once per process) and the compiled kernels load; a planner pays that at
+        # start-up, not per re-plan
+        for scorer in scorers.values():
+            warm = SimConfig(**{**sim.__dict__, "steps": 2 * sim.replan_every})
+            simulate(scene, ego, scorer, warm, scene.route_mask)
         for name, scorer in scorers.items():
             for mode in (False, True):
                 r = simulate(scene, ego, scorer, SimConfig(**{**sim.__dict__, "reactive": mode}),
