@@ -119,6 +119,11 @@ training:
                                # data ends the ⊥ members (change_lane 10 → 0, stationary 10 → 0) but its members read
                                # "at most one literal false", which discriminates less: val AUROC change_lane 0.735 → 0.756,
                                # stationary 0.992 → 0.977, following 1.000 → 0.999, stopping 0.960 → 0.752 (measured)
+  crisp_off: 0.2               # crisp reading of a negation gate with |tanh w| < 0.2 in an ∨ pair: switched off, the pair
+                               # a tautology (b ∨ ¬b) that the rules drop; 0 = DESIGN's sign(w) everywhere. Trained nets
+                               # close 8–19 % of their gates below 0.1; reading them at full strength made 7 of 9 ensembles
+                               # ⊥. Chosen on val (crisp-vs-soft member sign agreement, 6 types with positive members,
+                               # mean): 0 → 0.60, 0.1 → 0.76, 0.2 → 0.81, 0.3 → 0.80; ⊥ ensembles 7 → 4 of 9 (measured)
   seed: 0
   device: auto                 # auto | cpu | cuda
   threads: 2                   # torch intra-op threads. `dvc repro` runs one stage at a time, and 2 threads on 2 idle cores

@@ -251,10 +251,19 @@ def _member_formula(
             m,
         )
     is_and = (prop.gate[m, :, 0] >= prop.gate[m, :, 1]).tolist()
+    off = getattr(model, "crisp_off", 0.0)
+    if off > 0:  # switched-off inputs of ∨ pairs (`PropositionalLayer.switched_off`)
+        off_a, off_b = (v[m].tolist() for v in prop.switched_off(off))
+    else:
+        off_a = off_b = [False] * len(is_and)
     clusters = []
     for c, (j, k) in enumerate(zip(prop.j.tolist(), prop.k.tolist(), strict=True)):
         a = negate(atoms[j]) if sign[c][0] < 0 else atoms[j]
         b = negate(atoms[k]) if sign[c][1] < 0 else atoms[k]
+        if off_a[c]:  # the pair reads b ∨ ¬b (a tautology: the CNF drops it)
+            a = negate(b)
+        elif off_b[c]:
+            b = negate(a)
         clusters.append(_nary("and" if is_and[c] else "or", [a, b]))
     return _aggregate(clusters, model.aggregate.gate[m], model.aggregate.mode)
 
@@ -1368,6 +1377,7 @@ def build_rules(
             "temporal_layers": len(model.temporal),
             "aggregation": model.aggregate.mode,
             "hardness": float(model.hardness),
+            "crisp_off": float(getattr(model, "crisp_off", 0.0)),
         },
         "limits": {
             "max_clauses": limits.max_clauses,

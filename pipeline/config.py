@@ -132,6 +132,13 @@ class TrainingConfig(_Section):
         description="negation-gate signs at the start: each literal true on the training "
         "demonstrations on average (data), or random",
     )
+    crisp_off: float = Field(
+        0.0,
+        ge=0,
+        lt=1,
+        description="crisp reading of a negation gate with |tanh(w)| below this: switched off, "
+        "its ∨ pair a tautology (0: DESIGN's sign(w) everywhere)",
+    )
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
     threads: int = Field(1, ge=1)

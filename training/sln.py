@@ -220,12 +220,28 @@ class PropositionalLayer(nn.Module):
         self.neg = nn.Parameter(sign * (1.0 + 0.5 * torch.rand(members, c, 2, generator=generator)))
         self.gate = nn.Parameter(0.1 * torch.randn(members, c, 2, generator=generator))  # ∧, ∨
 
-    def forward(self, x: Tensor, h: float, hard: bool = False) -> Tensor:
+    def forward(self, x: Tensor, h: float, hard: bool = False, off: float = 0.0) -> Tensor:
         # x: [M, B, P] → clusters [M, B, C]
         neg = torch.sign(self.neg) if hard else torch.tanh(self.neg)  # [M, C, 2]
         a = x[:, :, self.j] * neg[:, None, :, 0]
         b = x[:, :, self.k] * neg[:, None, :, 1]
+        if hard and off > 0:  # switched-off literals (`switched_off`): their ∨ reads b ∨ ¬b
+            off_a, off_b = self.switched_off(off)
+            a = torch.where(off_a[:, None], -b, a)
+            b = torch.where(off_b[:, None], -a, b)
         return _gated(a, b, self.gate[:, None], h, hard)
+
+    def switched_off(self, off: float) -> tuple[Tensor, Tensor]:
+        """[M, C] each: the crisp reading of an input whose negation gate is almost closed,
+        |tanh(w)| < ``off``, in an ∨ pair. The soft network has switched that input off: its
+        ∨ is then ≳ 0 whatever the input, never clearly violated, where the crisp sign(w)
+        would restore the input at full strength. So the crisp pair reads as the tautology
+        b ∨ ¬b of its other literal (both switched off: of the second), which the rule
+        simplification drops. Only the first of the pair's inputs is marked when both are."""
+        small = torch.tanh(self.neg).abs() < off  # [M, C, 2]
+        is_or = self.gate[..., 0] < self.gate[..., 1]  # as _gated's hard choice
+        off_a = small[..., 0] & is_or
+        return off_a, small[..., 1] & is_or & ~off_a
 
 
 def _gated(a: Tensor, b: Tensor, logits: Tensor, h: float, hard: bool) -> Tensor:
@@ -308,12 +324,14 @@ class ScoringLogicNetwork(nn.Module):
         hardness: float = 10.0,
         aggregation: str = "tree",
         seed: int = 0,
+        crisp_off: float = 0.0,
     ) -> None:
         super().__init__()
         gen = torch.Generator().manual_seed(seed)
         self.predicates = predicate_layer  # [B, T, S] → [M, B, T, P]
         p = predicate_layer.num_predicates
         self.members, self.hardness = members, hardness
+        self.crisp_off = float(crisp_off)  # hard mode: `PropositionalLayer.switched_off`
         self.temporal = nn.ModuleList(
             [
                 TemporalLayer(members, p, last=(i == temporal_layers - 1))
@@ -343,7 +361,7 @@ class ScoringLogicNetwork(nn.Module):
         h = self.hardness
         for layer in self.temporal:
             x = layer(x, h, hard)  # [M, P, B, T] … last: [M, P, B]
-        c = self.propositional(x.transpose(1, 2), h, hard)  # [M, B, P] → [M, B, C]
+        c = self.propositional(x.transpose(1, 2), h, hard, self.crisp_off)  # [M, B, C]
         return self.aggregate(c, h, hard)  # [M, B]
 
     def forward(self, signals: Tensor, hard: bool = False) -> tuple[Tensor, Tensor]:

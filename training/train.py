@@ -53,6 +53,7 @@ def build_model(cfg: FloraConfig, names: list[str]) -> ScoringLogicNetwork:
         hardness=t.hardness,
         aggregation=t.aggregation,
         seed=t.seed,
+        crisp_off=t.crisp_off,
     )
 
 
@@ -305,6 +306,7 @@ def load_checkpoint(path: Path) -> tuple[ScoringLogicNetwork, dict]:
         hardness=t["hardness"],
         aggregation=t["aggregation"],
         seed=t["seed"],
+        crisp_off=t.get("crisp_off", 0.0),  # checkpoints before it: DESIGN's sign(w) reading
     )
     model.load_state_dict(ckpt["state_dict"])
     model.eval()
@@ -371,6 +373,7 @@ def run(
         "seed": t.seed,
         "select": t.select,
         "sign_init": t.sign_init,
+        "crisp_off": t.crisp_off,
         "max_epochs": t.max_epochs,
         "predicates": ",".join(data.names),
         "num_predicates": len(data.names),

@@ -87,12 +87,18 @@ def test_fig2_network_extracts_to_the_papers_rule() -> None:
 
 
 @torch.no_grad()
-def test_extraction_equals_the_crisp_network_members_and_ensemble() -> None:
+@pytest.mark.parametrize("crisp_off", [0.0, 0.6])
+def test_extraction_equals_the_crisp_network_members_and_ensemble(crisp_off: float) -> None:
+    """Also with switched-off literals (crisp_off 0.6: ~a third of the negation gates of
+    these random networks, 2·N(0, 1) weights)."""
     gen = torch.Generator().manual_seed(7)
+    switched = 0
     for seed, (p, layers, mode) in enumerate(
         itertools.product((4, 5), (1, 2, 3), ("tree", "chain"))
     ):
         net = _random_network(p, members=3, layers=layers, mode=mode, seed=seed)
+        net.crisp_off = crisp_off
+        switched += sum(int(v.sum()) for v in net.propositional.switched_off(crisp_off))
         x = torch.rand(16, 9, p, generator=gen) * 2 - 1  # [B, T, P]
         values = {f"P{i}": x[..., i].numpy() for i in range(p)}
         members = net.logic(x.expand(3, *x.shape), hard=True).numpy()  # [M, B]
@@ -105,6 +111,29 @@ def test_extraction_equals_the_crisp_network_members_and_ensemble() -> None:
         assert np.array_equal(ens, score.numpy()), seed
         names = [f"P{i}" for i in range(p)]
         assert np.array_equal(R.evaluate_all(R.extract(net), x.numpy(), names), score.numpy())
+    assert (switched > 20) == (crisp_off > 0)
+
+
+def test_a_switched_off_literal_drops_its_or_pair_from_the_rules() -> None:
+    """Fig. 2's pairs under an ∧ aggregation, (G P1 ∨ ¬P2) ∧ (G P1 ∨ F P3) ∧ (¬P2 ∨ F P3),
+    with the ¬P2 input of the first pair almost closed (|tanh w| = 0.05): with crisp_off 0.1
+    that pair reads G P1 ∨ ¬G P1 and vanishes from the rules; with crisp_off 0 (DESIGN's
+    sign(w)) it stays."""
+    net = _fig2_network()
+    with torch.no_grad():
+        net.aggregate.gate.copy_(torch.tensor([[[10.0, 0.0]] * 2]))  # ∧ of the three pairs
+        net.propositional.neg[0, 0, 1] = -float(np.arctanh(0.05))
+    names = ["P1", "P2", "P3"]
+    texts = [r["text"] for r in R.describe(R.extract(net, 0), names, FIG2_KINDS)["rules"]]
+    assert sorted(texts) == ["P2 → F P3", "P2 → G P1", "⊤ → G P1 ∨ F P3"]
+    net.crisp_off = 0.1
+    entry = R.describe(R.extract(net, 0), names, FIG2_KINDS)
+    assert sorted(r["text"] for r in entry["rules"]) == ["P2 → F P3", "⊤ → G P1 ∨ F P3"]
+    # and the crisp network computes that formula
+    x = torch.rand(32, 9, 3, generator=torch.Generator().manual_seed(3)) * 2 - 1
+    score, _ = net(x, hard=True)
+    values = {n: x[..., i].numpy() for i, n in enumerate(names)}
+    assert np.array_equal(R.robustness(R.extract(net), values), score.detach().numpy())
 
 
 def test_temporal_layers_compose_outside_in() -> None:
