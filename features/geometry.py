@@ -1067,7 +1067,10 @@ class _RegionGrid:
 
 @njit(cache=True, nogil=True, inline="always")
 def _cell_code(x, y, inv_cell, nx, ny, pages_x, page_table, codes):
-    """`_SegmentGrid.lookup` of one local point."""
+    """The grid code of the cell of one local point: `_OUTSIDE` off the grid, the page's
+    code for a page without candidates, else the cell's (row << _TIER_BITS | tier, or
+    `_OUTSIDE` / `_INSIDE`). Truncation is floor on the map and its margin, which have
+    non-negative local coordinates."""
     ix = int(x * inv_cell)
     iy = int(y * inv_cell)
     if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
@@ -1081,11 +1084,10 @@ def _cell_code(x, y, inv_cell, nx, ny, pages_x, page_table, codes):
 @njit(cache=True, nogil=True)
 def _region_distance(px, py, inv_cell, nx, ny, pages_x, page_table, codes, base, width, ids,
                      side_base, sides, ax, ay, dx, dy, inv, nax, nay, nbx, nby, cap, out):
-    """`_RegionGrid.signed_distance` per point: the cell code (`_SegmentGrid.lookup`), the
-    nearest of the cell's candidate segments (`_point_segment`, same operations in the same
-    order, so the same float64 results), the side from the cell (or, in a cell the edge
-    crosses, from that segment), clipped to ±cap. Cells without candidates give +cap inside
-    and -cap outside."""
+    """`_RegionGrid.signed_distance` per point: the cell code (`_cell_code`), the nearest of
+    the cell's candidate segments (`_point_segment_1`), the side from the cell (or, in a cell
+    the edge crosses, from that segment), clipped to ±cap. Cells without candidates give
+    +cap inside and -cap outside."""
     tier_mask = (1 << _TIER_BITS) - 1
     for i in range(len(px)):
         code = _cell_code(px[i], py[i], inv_cell, nx, ny, pages_x, page_table, codes)
@@ -1097,19 +1099,12 @@ def _region_distance(px, py, inv_cell, nx, ny, pages_x, page_table, codes, base,
         best, best_k, best_t = np.inf, -1, 0.0
         for j in range(start, start + width[tier]):
             k = ids[j]
-            wx = px[i] - ax[k]
-            wy = py[i] - ay[k]
-            t = wx * dx[k]
-            t += wy * dy[k]
-            t *= inv[k]
-            t = min(max(t, 0.0), 1.0)
-            wx -= t * dx[k]
-            wy -= t * dy[k]
-            d2 = wx * wx + wy * wy
+            d2, t = _point_segment_1(px[i], py[i], ax[k], ay[k], dx[k], dy[k], inv[k])
             if d2 < best:
                 best, best_k, best_t = d2, k, t
         side = float(sides[side_base[tier] + row])
-        if side == 0.0:  # the edge crosses the cell: the side of the nearest segment
+        if side == 0.0:  # the edge crosses the cell: the side of the oriented nearest segment,
+            # or at a vertex that of the sum of its edges' inward normals
             k, t = best_k, best_t
             wx, wy = px[i] - ax[k], py[i] - ay[k]
             if t <= 0.0:
