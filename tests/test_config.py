@@ -1,0 +1,30 @@
+"""params.yaml overrides are validated with a message that names the file and the field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pipeline.config import ConfigError, TrainingConfig, load_config
+
+PARAMS = Path(__file__).resolve().parents[1] / "params.yaml"
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("training.crisp_off=1.5", r"training\.crisp_off\n\s+Input should be less than 1"),
+        ("training.crisp_off=-0.1", r"training\.crisp_off\n\s+Input should be greater than or"),
+        ("training.threads=0", r"training\.threads\n\s+Input should be greater than or equal to 1"),
+    ],
+)
+def test_an_out_of_range_override_names_the_file_and_the_field(override, message) -> None:
+    with pytest.raises(ConfigError, match=rf"params\.yaml: 1 validation error(.|\n)*{message}"):
+        load_config(PARAMS, [override])
+
+
+def test_crisp_off_defaults_to_designs_sign_reading_and_params_sets_it() -> None:
+    assert TrainingConfig().crisp_off == 0.0  # without params: sign(w) everywhere (DESIGN)
+    assert load_config(PARAMS, ["training.crisp_off=0"]).training.crisp_off == 0.0
+    assert load_config(PARAMS).training.crisp_off == 0.2
