@@ -111,8 +111,13 @@ training:
   patience: 10                 # early stop: epochs without a better val loss
   select: val_auroc            # keep the epoch with the best val AUROC (demos vs perturbed val plans), or val_loss:
                                # α/β lower the score on purpose, so the best val loss tends to be an early, looser epoch
-                               # (change_lane: epoch 0, AUROC 0.50, against 0.69 at epoch 8; measured)
+                               # (change_lane: epoch 0, AUROC 0.50, against 0.69 at epoch 8; measured). AUROC ties go to
+                               # the better val score (stationary: 0.992 from epoch 7, val −0.30 there, +0.05 at 19), and
+                               # `patience` counts epochs without a better selected epoch
   max_train_windows: 500       # per type (a seeded subset): keeps the default `dvc repro` ≤ 15 min on 2 cores
+  min_epoch_windows: 512       # an epoch draws ≥ 512 windows (whole shuffled passes): change_lane (183) and starting (240)
+                               # made 6–8 steps an epoch, too few to recover from the β step in 20 epochs. starting: val
+                               # score −0.48 → +0.69, members positive on 0 → 100 % of val windows (measured)
   max_eval_windows: 250        # val windows (and up to 2× as many negatives) scored each epoch
   theta_jitter: 0.05           # members start from θ_init ± 5 % of the range (own seeds)
   sign_init: random            # negation signs at the start: random | data (each literal true on the demos on average).
@@ -124,6 +129,12 @@ training:
                                # close 8–19 % of their gates below 0.1; reading them at full strength made 7 of 9 ensembles
                                # ⊥. Chosen on val (crisp-vs-soft member sign agreement, 6 types with positive members,
                                # mean): 0 → 0.60, 0.1 → 0.76, 0.2 → 0.81, 0.3 → 0.80; ⊥ ensembles 7 → 4 of 9 (measured)
+  crisp_and: 0.6               # crisp reading of a pair's ∧/∨ gate: ∧ where w∧ ≥ 0.6, else ∨; 0.5 = DESIGN's argmax. An
+                               # undecided pair mixes min and max, positive only where max is; its argmax ∧ made members ⊥
+                               # (stationary 1, near_vru 2, turn 1). Chosen on val, 0.5 → 0.6: ⊥ ensembles 4 → 1 of 9 (left:
+                               # change_lane, whose soft members are negative too); crisp-vs-soft sign agreement, mean of 8
+                               # types, 0.83 → 0.87 (stationary 0.79 → 0.99); crisp AUROC near_static 0.956 → 0.989,
+                               # stopping 0.933 → 0.961; 0.55 and 0.7 within 0.003 of 0.6 everywhere (measured)
   seed: 0
   device: auto                 # auto | cpu | cuda
   threads: 2                   # torch intra-op threads. `dvc repro` runs one stage at a time, and 2 threads on 2 idle cores

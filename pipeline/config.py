@@ -118,9 +118,19 @@ class TrainingConfig(_Section):
     beta: float = Field(1e-3, ge=0, description="∧-weight step of the aggregation layers")
     w_max: float = Field(2.0, description="cap of the ∧ gate logit")
     max_epochs: int = Field(12, ge=1)
-    patience: int = Field(10, ge=1, description="early stop: epochs without a better val loss")
+    patience: int = Field(
+        10, ge=1, description="early stop: epochs without a better selected epoch (`select`)"
+    )
     select: Literal["val_auroc", "val_loss"] = Field(
-        "val_auroc", description="which epoch's model is kept: best val AUROC or best val loss"
+        "val_auroc",
+        description="which epoch's model is kept: best val AUROC (ties: best val score) or best "
+        "val loss",
+    )
+    min_epoch_windows: int = Field(
+        0,
+        ge=0,
+        description="an epoch draws at least this many training windows (whole shuffled passes; "
+        "0: one pass), so small types get as many steps as the others",
     )
     max_train_windows: int | None = Field(500, ge=1, description="per type (None = all)")
     max_eval_windows: int | None = Field(
@@ -138,6 +148,13 @@ class TrainingConfig(_Section):
         lt=1,
         description="crisp reading of a negation gate with |tanh(w)| below this: switched off, "
         "its ∨ pair a tautology (0: DESIGN's sign(w) everywhere)",
+    )
+    crisp_and: float = Field(
+        0.5,
+        gt=0,
+        lt=1,
+        description="crisp reading of a pair's ∧/∨ gate: ∧ where its ∧ weight is at least this, "
+        "else ∨ (0.5: DESIGN's argmax)",
     )
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"

@@ -67,6 +67,7 @@ def run(
                             "alpha": alpha * scale,
                             "beta": beta * scale,
                             "seed": cfg.training.seed + seed,
+                            "select": "val_loss",  # the paper's early stop: on val loss
                         }
                     )
                 }

@@ -220,18 +220,33 @@ class PropositionalLayer(nn.Module):
         self.neg = nn.Parameter(sign * (1.0 + 0.5 * torch.rand(members, c, 2, generator=generator)))
         self.gate = nn.Parameter(0.1 * torch.randn(members, c, 2, generator=generator))  # ∧, ∨
 
-    def forward(self, x: Tensor, h: float, hard: bool = False, off: float = 0.0) -> Tensor:
+    def forward(
+        self, x: Tensor, h: float, hard: bool = False, off: float = 0.0, and_at: float = 0.5
+    ) -> Tensor:
         # x: [M, B, P] → clusters [M, B, C]
         neg = torch.sign(self.neg) if hard else torch.tanh(self.neg)  # [M, C, 2]
         a = x[:, :, self.j] * neg[:, None, :, 0]
         b = x[:, :, self.k] * neg[:, None, :, 1]
-        if hard and off > 0:  # switched-off literals (`switched_off`): their ∨ reads b ∨ ¬b
-            off_a, off_b = self.switched_off(off)
+        if not hard:
+            return _gated(a, b, self.gate[:, None], h, hard)
+        if off > 0:  # switched-off literals (`switched_off`): their ∨ reads b ∨ ¬b
+            off_a, off_b = self.switched_off(off, and_at)
             a = torch.where(off_a[:, None], -b, a)
             b = torch.where(off_b[:, None], -a, b)
-        return _gated(a, b, self.gate[:, None], h, hard)
+        return torch.where(self.reads_and(and_at)[:, None], torch.minimum(a, b),
+                           torch.maximum(a, b))
 
-    def switched_off(self, off: float) -> tuple[Tensor, Tensor]:
+    def reads_and(self, and_at: float = 0.5) -> Tensor:
+        """[M, C]: the crisp operator of each pair, ∧ where its ∧ weight is ≥ ``and_at``, else
+        ∨ (0.5: the argmax of the gate, DESIGN's reading). A pair the soft network left
+        undecided (w∧ ≈ w∨) mixes min and max; that mix is positive only where the max is,
+        so the ∨ reading is the one the soft pair implies, while its argmax ∧ can be violated
+        on every demonstration (stationary: w∧ = 0.53 made a member ⊥; measured)."""
+        if and_at == 0.5:
+            return self.gate[..., 0] >= self.gate[..., 1]
+        return self.gate[..., 0] - self.gate[..., 1] >= math.log(and_at / (1 - and_at))
+
+    def switched_off(self, off: float, and_at: float = 0.5) -> tuple[Tensor, Tensor]:
         """[M, C] each: the crisp reading of an input whose negation gate is almost closed,
         |tanh(w)| < ``off``, in an ∨ pair. The soft network has switched that input off: its
         ∨ is then ≳ 0 whatever the input, never clearly violated, where the crisp sign(w)
@@ -239,7 +254,7 @@ class PropositionalLayer(nn.Module):
         b ∨ ¬b of its other literal (both switched off: of the second), which the rule
         simplification drops. Only the first of the pair's inputs is marked when both are."""
         small = torch.tanh(self.neg).abs() < off  # [M, C, 2]
-        is_or = self.gate[..., 0] < self.gate[..., 1]  # as _gated's hard choice
+        is_or = ~self.reads_and(and_at)
         off_a = small[..., 0] & is_or
         return off_a, small[..., 1] & is_or & ~off_a
 
@@ -325,6 +340,7 @@ class ScoringLogicNetwork(nn.Module):
         aggregation: str = "tree",
         seed: int = 0,
         crisp_off: float = 0.0,
+        crisp_and: float = 0.5,
     ) -> None:
         super().__init__()
         gen = torch.Generator().manual_seed(seed)
@@ -332,6 +348,7 @@ class ScoringLogicNetwork(nn.Module):
         p = predicate_layer.num_predicates
         self.members, self.hardness = members, hardness
         self.crisp_off = float(crisp_off)  # hard mode: `PropositionalLayer.switched_off`
+        self.crisp_and = float(crisp_and)  # hard mode: `PropositionalLayer.reads_and`
         self.temporal = nn.ModuleList(
             [
                 TemporalLayer(members, p, last=(i == temporal_layers - 1))
@@ -361,7 +378,7 @@ class ScoringLogicNetwork(nn.Module):
         h = self.hardness
         for layer in self.temporal:
             x = layer(x, h, hard)  # [M, P, B, T] … last: [M, P, B]
-        c = self.propositional(x.transpose(1, 2), h, hard, self.crisp_off)  # [M, B, C]
+        c = self.propositional(x.transpose(1, 2), h, hard, self.crisp_off, self.crisp_and)
         return self.aggregate(c, h, hard)  # [M, B]
 
     def forward(self, signals: Tensor, hard: bool = False) -> tuple[Tensor, Tensor]:

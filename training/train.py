@@ -3,7 +3,8 @@
     J = mean score of demonstrations; loss = −J; Adam (lr 1e−4), batch 32
     after every step:  θ ← θ − α·sign(∂J/∂θ)          (tightening: lowers the score)
                        w∧ ← min(w∧ + β, w_max)          (every aggregation layer's ∧ weight)
-    early stop when the val loss has not improved for `patience` epochs
+    early stop when the selected epoch (``training.select``) has not improved for `patience`
+    epochs (with ``select: val_loss``, the paper's: val loss)
 
 Positive-only: the data are demonstrations. Perturbed versions of the val windows
 (`flora negatives`) are used only to measure discrimination (AUROC), never for training.
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +56,7 @@ def build_model(cfg: FloraConfig, names: list[str]) -> ScoringLogicNetwork:
         aggregation=t.aggregation,
         seed=t.seed,
         crisp_off=t.crisp_off,
+        crisp_and=t.crisp_and,
     )
 
 
@@ -210,13 +213,15 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
     opt = torch.optim.Adam(model.parameters(), lr=t.lr)
     gen = torch.Generator().manual_seed(t.seed)
     history: list[dict] = []
-    best = {"key": -float("inf"), "epoch": -1, "state": None}
+    best = {"key": (-float("inf"), -float("inf")), "epoch": -1, "state": None}
     best_loss, loss_epoch, stale = float("inf"), 0, 0
     steps = data.train.shape[1]
+    n = len(data.train)
+    passes = max(1, math.ceil(t.min_epoch_windows / n))  # small types: several passes an epoch
     for epoch in range(t.max_epochs):
         model.train()
         t0 = time.perf_counter()
-        order = torch.randperm(len(data.train), generator=gen).to(device)
+        order = torch.cat([torch.randperm(n, generator=gen) for _ in range(passes)]).to(device)
         losses = []
         for i in range(0, len(order), t.batch_size):
             batch = data.train[order[i : i + t.batch_size]]
@@ -250,21 +255,39 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
         history.append(row)
         if on_epoch is not None:
             on_epoch(row)
-        key = row["auroc"] if t.select == "val_auroc" else -val_loss
-        if not np.isfinite(key):  # no negatives (AUROC undefined) or no val windows
-            key = -val_loss if np.isfinite(val_loss) else -float(epoch)
-        if key > best["key"] + 1e-6 or best["state"] is None:
+        key = _selection_key(row, t.select, epoch)
+        if _better(key, best["key"]) or best["state"] is None:
             state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
             best = {"key": key, "epoch": epoch, "state": state}
-        if val_loss < best_loss - 1e-6:
-            best_loss, loss_epoch, stale = val_loss, epoch, 0
+            stale = 0
         else:
             stale += 1
-            if stale >= t.patience:
-                break
+        if val_loss < best_loss - 1e-6:
+            best_loss, loss_epoch = val_loss, epoch
+        if stale >= t.patience:
+            break
     model.load_state_dict(best["state"])
     return {"model": model, "history": history, "best_epoch": best["epoch"],
             "loss_epoch": loss_epoch}
+
+
+def _selection_key(row: dict, select: str, epoch: int) -> tuple[float, float]:
+    """(primary, tie-break) of an epoch; the larger is kept. ``val_auroc``: AUROC, ties broken
+    by the val score. AUROC saturates (stationary: 0.992 from epoch 7 on, while its val score
+    rose from −0.30 to +0.04 by epoch 19; measured), and the earliest of the tied epochs is
+    one whose members are negative on every demonstration, i.e. ⊥ rules. ``val_loss``: −loss.
+    Without negatives (AUROC undefined) or val windows, the val score, else the epoch."""
+    val = row["val_score"] if np.isfinite(row["val_score"]) else -float("inf")
+    primary = row["auroc"] if select == "val_auroc" else val
+    if not np.isfinite(primary):
+        primary = val if np.isfinite(val) else float(epoch)
+    return primary, val
+
+
+def _better(key: tuple[float, float], than: tuple[float, float], tol: float = 1e-6) -> bool:
+    if key[0] > than[0] + tol:
+        return True
+    return abs(key[0] - than[0]) <= tol and key[1] > than[1] + tol
 
 
 def save_checkpoint(
@@ -307,6 +330,7 @@ def load_checkpoint(path: Path) -> tuple[ScoringLogicNetwork, dict]:
         aggregation=t["aggregation"],
         seed=t["seed"],
         crisp_off=t.get("crisp_off", 0.0),  # checkpoints before it: DESIGN's sign(w) reading
+        crisp_and=t.get("crisp_and", 0.5),  # … and DESIGN's argmax of each ∧/∨ gate
     )
     model.load_state_dict(ckpt["state_dict"])
     model.eval()
@@ -374,6 +398,8 @@ def run(
         "select": t.select,
         "sign_init": t.sign_init,
         "crisp_off": t.crisp_off,
+        "crisp_and": t.crisp_and,
+        "min_epoch_windows": t.min_epoch_windows,
         "max_epochs": t.max_epochs,
         "predicates": ",".join(data.names),
         "num_predicates": len(data.names),

@@ -121,6 +121,52 @@ def test_short_training_raises_val_score_gives_auroc_above_half_and_is_determini
     )
 
 
+def test_selection_breaks_auroc_ties_by_val_score_and_the_stop_follows_the_selection() -> None:
+    """AUROC saturates (stationary: 0.992 from epoch 7 while the val score still rose from
+    −0.30 to +0.04): of the tied epochs the one with the best val score is kept, not the
+    earliest, whose members were negative on every demonstration (⊥ rules)."""
+    from training.train import _better, _selection_key
+
+    def row(a, v):
+        return {"auroc": a, "val_score": v}
+
+    assert _better(_selection_key(row(0.99, 0.1), "val_auroc", 3),
+                   _selection_key(row(0.99, -0.3), "val_auroc", 1))
+    assert not _better(_selection_key(row(0.98, 0.5), "val_auroc", 3),
+                       _selection_key(row(0.99, -0.3), "val_auroc", 1))
+    assert _better(_selection_key(row(0.5, 0.2), "val_loss", 2),
+                   _selection_key(row(0.9, 0.1), "val_loss", 1))  # val_loss: AUROC unused
+    nan = float("nan")  # no negatives: the val score decides
+    assert _better(_selection_key(row(nan, 0.2), "val_auroc", 2),
+                   _selection_key(row(nan, 0.1), "val_auroc", 1))
+    # separable negatives: AUROC 1 at every epoch, so the val score picks among them
+    demos = _demos(96, 1)
+    data = Data(demos[:64], demos[64:], _negatives(demos[64:]), NAMES)
+    out = train(_cfg(**{"training.patience": 2, "training.max_epochs": 12}), data,
+                torch.device("cpu"))
+    hist = out["history"]
+    top = max(h["auroc"] for h in hist)
+    tied = [h["val_score"] for h in hist if h["auroc"] >= top - 1e-6]
+    assert len(tied) > 1 and hist[out["best_epoch"]]["val_score"] == max(tied)
+    # early stop: `patience` epochs without a better selected epoch, whatever the val loss did
+    assert len(hist) == 12 or len(hist) == out["best_epoch"] + 1 + 2
+
+
+def test_min_epoch_windows_gives_small_types_whole_extra_passes(monkeypatch) -> None:
+    from training import train as train_mod
+
+    steps = []
+    real = train_mod.tighten_
+    monkeypatch.setattr(train_mod, "tighten_", lambda m, a: (steps.append(1), real(m, a)))
+    demos = _demos(56, 2)
+    data = Data(demos[:40], demos[40:], _negatives(demos[40:]), NAMES)
+    for windows, want in ((0, 3), (40, 3), (41, 5), (100, 8)):  # batch 16: ⌈passes·40 / 16⌉
+        steps.clear()
+        train(_cfg(**{"training.max_epochs": 1, "training.min_epoch_windows": windows}), data,
+              torch.device("cpu"))
+        assert len(steps) == want, windows
+
+
 def test_auroc() -> None:
     assert auroc(np.array([1.0, 2.0]), np.array([0.0, -1.0])) == 1.0
     assert auroc(np.array([0.0]), np.array([0.0])) == 0.5
