@@ -250,10 +250,11 @@ def _member_formula(
             "the rules read it as un-negated",
             m,
         )
-    is_and = (prop.gate[m, :, 0] >= prop.gate[m, :, 1]).tolist()
+    and_at = getattr(model, "crisp_and", 0.5)  # `PropositionalLayer.reads_and`
+    is_and = prop.reads_and(and_at)[m].tolist()
     off = getattr(model, "crisp_off", 0.0)
     if off > 0:  # switched-off inputs of ∨ pairs (`PropositionalLayer.switched_off`)
-        off_a, off_b = (v[m].tolist() for v in prop.switched_off(off))
+        off_a, off_b = (v[m].tolist() for v in prop.switched_off(off, and_at))
     else:
         off_a = off_b = [False] * len(is_and)
     clusters = []
@@ -1378,6 +1379,7 @@ def build_rules(
             "aggregation": model.aggregate.mode,
             "hardness": float(model.hardness),
             "crisp_off": float(getattr(model, "crisp_off", 0.0)),
+            "crisp_and": float(getattr(model, "crisp_and", 0.5)),
         },
         "limits": {
             "max_clauses": limits.max_clauses,

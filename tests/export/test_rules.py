@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import random
 from pathlib import Path
 
@@ -87,18 +88,24 @@ def test_fig2_network_extracts_to_the_papers_rule() -> None:
 
 
 @torch.no_grad()
-@pytest.mark.parametrize("crisp_off", [0.0, 0.6])
-def test_extraction_equals_the_crisp_network_members_and_ensemble(crisp_off: float) -> None:
+@pytest.mark.parametrize(("crisp_off", "crisp_and"), [(0.0, 0.5), (0.6, 0.5), (0.0, 0.8),
+                                                      (0.6, 0.8)])
+def test_extraction_equals_the_crisp_network_members_and_ensemble(
+    crisp_off: float, crisp_and: float
+) -> None:
     """Also with switched-off literals (crisp_off 0.6: ~a third of the negation gates of
-    these random networks, 2·N(0, 1) weights)."""
+    these random networks, 2·N(0, 1) weights) and with pairs read as ∨ below an ∧ weight of
+    0.8 (crisp_and)."""
     gen = torch.Generator().manual_seed(7)
-    switched = 0
+    switched = moved = 0
     for seed, (p, layers, mode) in enumerate(
         itertools.product((4, 5), (1, 2, 3), ("tree", "chain"))
     ):
         net = _random_network(p, members=3, layers=layers, mode=mode, seed=seed)
-        net.crisp_off = crisp_off
-        switched += sum(int(v.sum()) for v in net.propositional.switched_off(crisp_off))
+        net.crisp_off, net.crisp_and = crisp_off, crisp_and
+        switched += sum(int(v.sum()) for v in net.propositional.switched_off(crisp_off, crisp_and))
+        prop = net.propositional
+        moved += int((prop.reads_and(0.5) & ~prop.reads_and(crisp_and)).sum())
         x = torch.rand(16, 9, p, generator=gen) * 2 - 1  # [B, T, P]
         values = {f"P{i}": x[..., i].numpy() for i in range(p)}
         members = net.logic(x.expand(3, *x.shape), hard=True).numpy()  # [M, B]
@@ -112,6 +119,29 @@ def test_extraction_equals_the_crisp_network_members_and_ensemble(crisp_off: flo
         names = [f"P{i}" for i in range(p)]
         assert np.array_equal(R.evaluate_all(R.extract(net), x.numpy(), names), score.numpy())
     assert (switched > 20) == (crisp_off > 0)
+    assert (moved > 20) == (crisp_and > 0.5)  # argmax ∧ pairs that read ∨
+
+
+def test_an_undecided_pair_reads_or_the_reading_its_positive_soft_value_implies() -> None:
+    """w∧·min + w∨·max ≤ max: where a soft pair is positive, so is its crisp ∨, whatever the
+    weights; its argmax ∧ (w∧ = 0.53, as in a member of the default run that this made ⊥)
+    can be false on every such input."""
+    net = _fig2_network()
+    prop = net.propositional
+    with torch.no_grad():
+        prop.gate[0, 0] = torch.tensor([math.log(0.53 / 0.47), 0.0])  # pair (P1, P2): w∧ 0.53
+        prop.neg[0, 0] = torch.tensor([3.0, -3.0])  # P1 ∘ ¬P2
+    assert prop.reads_and()[0, 0] and not prop.reads_and(0.6)[0, 0]
+    gen = torch.Generator().manual_seed(5)
+    x = torch.rand(4096, 3, generator=gen) * 2 - 1  # [B, P] atoms
+    with torch.no_grad():
+        soft = prop(x[None], 30.0)[0, :, 0]
+        as_and = prop(x[None], 30.0, hard=True)[0, :, 0]
+        as_or = prop(x[None], 30.0, hard=True, and_at=0.6)[0, :, 0]
+    pos = soft > 0
+    assert pos.sum() > 1000
+    assert (as_or[pos] > 0).all()  # ∨ never contradicts a positive soft pair
+    assert (as_and[pos] < 0).float().mean() > 0.2  # the argmax ∧ often does
 
 
 def test_a_switched_off_literal_drops_its_or_pair_from_the_rules() -> None:
