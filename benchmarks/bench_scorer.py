@@ -1,6 +1,8 @@
 """Benchmark: scorer latency (one call scores all candidates) for N = 1, 15, 256 candidates,
 P = 83 predicates, M = 10 members, one thread: onnxruntime vs torch eager on the same model vs
-the crisp rules evaluated in numpy, p50/p99 in one run:
+the crisp rules evaluated in numpy, p50/p99 in one run. A second ONNX graph of the same model
+in training's layout (`export.onnx._Scores`) shows what the deployed graph's rearrangement
+(`export.onnx._InferenceScores`) gains:
 
     .venv/bin/python benchmarks/bench_scorer.py [--repeats 200]
 """
@@ -51,6 +53,10 @@ def main() -> None:
     }
     onnx_export.export(model, tmp, meta)
     sess = onnx_export.session(tmp / "scorer.onnx", threads=1)
+    example = torch.from_numpy(np.zeros((3, 80, len(SIGNAL_NAMES)), np.float32))
+    onnx_export._export(onnx_export._Scores(model), example, tmp / "plain.onnx",
+                        ["score", "member_scores"])
+    plain = onnx_export.session(tmp / "plain.onnx", threads=1)
     preds = onnx_export.session(tmp / "predicates.onnx", threads=1)
     formula = rules.extract(model)  # the crisp ensemble formula
     rng = np.random.default_rng(0)
@@ -59,6 +65,9 @@ def main() -> None:
         x = rng.uniform(-5, 5, (n, 80, len(SIGNAL_NAMES))).astype(np.float32)
         xt = torch.from_numpy(x)
         onnx_t = timeit(lambda x=x: sess.run(["score"], {"signals": x}), args.repeats)
+        plain_t = timeit(lambda x=x: plain.run(["score"], {"signals": x}), args.repeats)
+        want, got = plain.run(["score"], {"signals": x})[0], sess.run(["score"], {"signals": x})[0]
+        assert np.abs(want - got).max() <= onnx_export.PARITY_TOL, "the two graphs differ"
         with torch.no_grad():
             torch_t = timeit(lambda xt=xt: model(xt), max(args.repeats // 4, 10))
         pv = preds.run(["predicates"], {"signals": x})[0]  # [N, M, T, P]: each member's θ
@@ -67,6 +76,7 @@ def main() -> None:
         )
         for name, t in (
             ("onnxruntime (fused graph, 1 thread)", onnx_t),
+            ("onnxruntime, training's layout (`_Scores`, 1 thread)", plain_t),
             ("torch eager (same model, 1 thread)", torch_t),
             ("crisp rules in numpy (ensemble formula, predicates given)", crisp_t),
         ):
