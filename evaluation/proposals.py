@@ -16,11 +16,11 @@ ego's current state.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.spatial import cKDTree
 
 from features.geometry import MapIndex
 from features.signals import (
@@ -83,28 +83,46 @@ class Centreline:
         """(s, lateral) of points xy [..., 2] on the polyline (+ left): the nearer foot on the
         two segments around the nearest vertex (vertices are ≤ 1 m apart)."""
         p = np.asarray(xy, dtype=np.float64)
-        flat = p.reshape(-1, 2)
-        k = self._tree().query(flat)[1]
-        best_s = np.zeros(len(flat))
-        best_lat = np.zeros(len(flat))
-        best_d2 = np.full(len(flat), np.inf)
-        for seg in (np.maximum(k - 1, 0), np.minimum(k, len(self.s) - 2)):
-            a, d = self.xy[seg], self.xy[seg + 1] - self.xy[seg]  # [Q, 2]
-            length = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
-            rel = flat - a
-            u = np.clip((rel * d).sum(1) / length**2, 0.0, 1.0)
-            d2 = ((rel - u[:, None] * d) ** 2).sum(1)
-            better = d2 < best_d2
-            best_d2 = np.where(better, d2, best_d2)
-            best_s = np.where(better, self.s[seg] + u * length, best_s)
-            best_lat = np.where(better, (d[:, 0] * rel[:, 1] - d[:, 1] * rel[:, 0]) / length,
-                                best_lat)
+        flat = np.ascontiguousarray(p.reshape(-1, 2))
+        best_s, best_lat = _project_near(flat, np.ascontiguousarray(self.xy, np.float64),
+                                         np.ascontiguousarray(self.s, np.float64))
         return best_s.reshape(p.shape[:-1]), best_lat.reshape(p.shape[:-1])
 
-    def _tree(self) -> cKDTree:
-        if "_kd" not in self.__dict__:
-            object.__setattr__(self, "_kd", cKDTree(self.xy))
-        return self.__dict__["_kd"]
+
+@njit(cache=True, nogil=True)
+def _project_near(
+    flat: np.ndarray, xy: np.ndarray, s: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(s, lateral) [Q] of points flat [Q, 2] on the polyline xy [K, 2]: the nearer foot on
+    the segments before and after each point's nearest vertex (the first on a tie).
+
+    The nearest vertex by a full scan of the K ≈ 100–300 vertices: for 4,800 points this is
+    1.4 ms per call against 3.3–3.6 ms for the cKDTree query and numpy foot computation it
+    replaced (measured; a scan that skips vertices by the triangle inequality was slower)."""
+    q, n, last = flat.shape[0], xy.shape[0], s.shape[0] - 2
+    out_s, out_lat = np.zeros(q), np.zeros(q)
+    for i in range(q):
+        px, py = flat[i, 0], flat[i, 1]
+        k, near = 0, np.inf
+        for j in range(n):
+            d = (xy[j, 0] - px) ** 2 + (xy[j, 1] - py) ** 2
+            if d < near:
+                k, near = j, d
+        best_d2 = np.inf
+        for c in range(2):
+            seg = max(k - 1, 0) if c == 0 else min(k, last)
+            ax, ay = xy[seg, 0], xy[seg, 1]
+            dx, dy = xy[seg + 1, 0] - ax, xy[seg + 1, 1] - ay
+            length = max(math.hypot(dx, dy), 1e-9)
+            rx, ry = flat[i, 0] - ax, flat[i, 1] - ay
+            u = min(max((rx * dx + ry * dy) / length**2, 0.0), 1.0)
+            ex, ey = rx - u * dx, ry - u * dy
+            d2 = ex**2 + ey**2
+            if d2 < best_d2:
+                best_d2 = d2
+                out_s[i] = s[seg] + u * length
+                out_lat[i] = (dx * ry - dy * rx) / length
+    return out_s, out_lat
 
 
 def centreline(

@@ -12,7 +12,13 @@ from tiny_town import C_STRAIGHT_L, NAME, VERSION, X0, Y0, town_layers
 
 from etl.nuplan_map import load_map
 from etl.nuplan_map_writer import write_map
-from evaluation.proposals import EgoState, at_proposals, pdm_grid, pdm_proposals
+from evaluation.proposals import (
+    Centreline,
+    EgoState,
+    at_proposals,
+    pdm_grid,
+    pdm_proposals,
+)
 from evaluation.scorers import ExpertRules
 from evaluation.simulator import SimConfig, simulate
 from features.catalogue import SIGNAL_INDEX
@@ -47,6 +53,48 @@ def car(x: np.ndarray, y: np.ndarray, heading: float = 0.0) -> AgentTracks:
 
 def ego_at(x: float, speed: float, y: float = LEFT_Y) -> EgoState:
     return EgoState(X0 + x, Y0 + y, 0.0, speed)
+
+
+def _project_reference(line: Centreline, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centreline.project in plain numpy: the nearer foot on the two segments around the
+    nearest vertex (first on a tie), one point at a time."""
+    out_s, out_lat = [], []
+    for p in pts:
+        k = int(np.argmin(((line.xy - p) ** 2).sum(1)))
+        best = (np.inf, 0.0, 0.0)
+        for seg in (max(k - 1, 0), min(k, len(line.s) - 2)):
+            a, d = line.xy[seg], line.xy[seg + 1] - line.xy[seg]
+            length = max(float(np.hypot(*d)), 1e-9)
+            u = min(max(float((p - a) @ d) / length**2, 0.0), 1.0)
+            d2 = float(((p - a - u * d) ** 2).sum())
+            r = p - a
+            if d2 < best[0]:
+                best = (d2, line.s[seg] + u * length, float(d[0] * r[1] - d[1] * r[0]) / length)
+        out_s.append(best[1])
+        out_lat.append(best[2])
+    return np.array(out_s), np.array(out_lat)
+
+
+def test_centreline_projection_is_the_nearest_foot_around_the_nearest_vertex() -> None:
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        k = int(rng.integers(2, 120))
+        h = np.cumsum(rng.normal(0, 0.2, k))
+        step = rng.uniform(0.3, 1.0, k)
+        step[0] = 0.0
+        xy = np.column_stack([np.cumsum(step * np.cos(h)), np.cumsum(step * np.sin(h))])
+        line = Centreline(xy, np.cumsum(step), h, np.zeros(k, int), 10.0, 0.0)
+        pts = xy[rng.integers(0, k, (6, 25))] + rng.normal(0, [1.0, 10.0][trial % 2], (6, 25, 2))
+        s, lat = line.project(pts)
+        assert s.shape == lat.shape == (6, 25)
+        want_s, want_lat = _project_reference(line, pts.reshape(-1, 2))
+        np.testing.assert_allclose(s.ravel(), want_s, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(lat.ravel(), want_lat, rtol=0, atol=1e-9)
+    # a straight line along x: s is x (clamped to the ends), lateral is y (+ left)
+    line = Centreline(np.column_stack([np.arange(11.0), np.zeros(11)]), np.arange(11.0),
+                      np.zeros(11), np.zeros(11, int), 10.0, 0.0)
+    s, lat = line.project(np.array([[3.25, 2.0], [7.5, -1.5], [-4.0, 1.0], [12.0, 0.5]]))
+    assert s.tolist() == [3.25, 7.5, 0.0, 10.0] and lat.tolist() == [2.0, -1.5, 1.0, 0.5]
 
 
 def test_pdm_grid_has_the_requested_count_of_distinct_proposals() -> None:
