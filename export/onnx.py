@@ -46,8 +46,8 @@ SHIFT_FREE_MAX_HARDNESS = 40.0  # e^{±h·x} for x ∈ [−1, 1]: sums of 80 ter
 
 class _InferenceScores(nn.Module):
     """``model(signals)`` rearranged for onnxruntime: the same function (the export's parity
-    check holds it to 1e−5), about 30 % faster for 15 candidates at P = 83, M = 10
-    (benchmarks/bench_scorer.py).
+    check holds it to 1e−5), ~1.4× faster than training's layout for 15 candidates at P = 83,
+    M = 10 (benchmarks/bench_scorer.py, which times both).
 
     * Time reversed and first ([T', M, P, N]): a reverse cumulative sum is then a plain
       CumSum along axis 0, which onnxruntime runs 3× faster than the triangular MatMul that
@@ -55,6 +55,10 @@ class _InferenceScores(nn.Module):
     * The temporal layers run member by member: each member's [T, P, N] block (400 KB at
       N = 15, P = 83) stays in cache through the ~20 elementwise passes, where the whole
       [T, M, P, N] tensor (4 MB) goes to memory on each.
+    * Broadcasts onnxruntime runs fast: the first layer's gates expanded to [1, 1, P, N] (so
+      they broadcast over time only, not over the inner axis) and the last layer's sums over
+      time as MatMuls (`_time_sum`); together 1.21–1.25× on the trained P = 40 models
+      (following, stopping; measured against the previous graph in one process).
     * No max shift inside the exponentials: predicates and the temporal layers' outputs lie in
       [−1, 1], so for h ≤ 40 e^{±h·x} neither overflows nor leaves float32's normal range,
       and e^{−h·x} = 1 / e^{h·x}.
@@ -83,19 +87,29 @@ class _InferenceScores(nn.Module):
                 up = torch.exp(x * h)  # weights of F (soft max); 1 / up those of G
                 down = torch.reciprocal(up)
                 if layer.last:  # t = 0: reductions over all steps
-                    always = (x * down).sum(1) / down.sum(1)  # [1, P, N]
-                    eventually = (x * up).sum(1) / up.sum(1)
+                    always = _time_sum(x * down) / _time_sum(down)  # [1, P, N]
+                    eventually = _time_sum(x * up) / _time_sum(up)
                     x = always * g[..., 0:1] + eventually * g[..., 1:2] + x[:, -1] * g[..., 2:3]
                 else:  # suffix t' ≥ t: a prefix sum of the reversed sequence
                     always = torch.cumsum(x * down, 1) / torch.cumsum(down, 1)
                     eventually = torch.cumsum(x * up, 1) / torch.cumsum(up, 1)
-                    x = (always * g[:, None, :, 0:1] + eventually * g[:, None, :, 1:2]
-                         + x * g[:, None, :, 2:3])
+                    # gates expanded over N: [1, 1, P, N] broadcasts over time only
+                    ge = g[:, None, :, :, None].expand(1, 1, g.shape[1], 3, x.shape[-1])
+                    x = always * ge[..., 0, :] + eventually * ge[..., 1, :] + x * ge[..., 2, :]
             out.append(x)
         x = torch.cat(out, 0)  # [M, P, N]
         c = m.propositional(x.transpose(1, 2), h)  # [M, N, C]
         member = m.aggregate(c, h)  # [M, N]
         return m.ensemble(member.T[None], h)[0], member.T
+
+
+def _time_sum(a: torch.Tensor) -> torch.Tensor:
+    """[1, T, P, N] → [1, P, N]: the sum over time as a MatMul with a row of ones (one
+    contiguous GEMV). ReduceSum over that outer axis took ~30 µs a node at P = 40, N = 15
+    (onnxruntime profile); this form alone made the whole graph 1.10× faster (measured)."""
+    t = a.shape[1]
+    ones = torch.ones(1, t, dtype=a.dtype, device=a.device)
+    return (ones @ a.reshape(t, -1)).reshape(a.shape[2:])[None]
 
 
 class _Predicates(nn.Module):
