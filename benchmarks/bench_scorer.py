@@ -2,7 +2,7 @@
 P = 83 predicates, M = 10 members, one thread: onnxruntime vs torch eager on the same model vs
 the crisp rules evaluated in numpy, p50/p99 in one run. A second ONNX graph of the same model
 in training's layout (`export.onnx._Scores`) shows what the deployed graph's rearrangement
-(`export.onnx._InferenceScores`) gains:
+(`export.onnx._LogicGraph`) gains:
 
     .venv/bin/python benchmarks/bench_scorer.py [--repeats 200]
 """

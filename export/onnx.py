@@ -17,6 +17,7 @@ import json
 import logging
 import os
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -44,29 +45,54 @@ class _Scores(nn.Module):
 SHIFT_FREE_MAX_HARDNESS = 40.0  # e^{±h·x} for x ∈ [−1, 1]: sums of 80 terms stay < 2e19
 
 
-class _InferenceScores(nn.Module):
-    """``model(signals)`` rearranged for onnxruntime: the same function (the export's parity
-    check holds it to 1e−5), ~1.4× faster than training's layout for 15 candidates at P = 83,
-    M = 10 (benchmarks/bench_scorer.py, which times both).
-
-    * Time reversed and first ([T', M, P, N]): a reverse cumulative sum is then a plain
-      CumSum along axis 0, which onnxruntime runs 3× faster than the triangular MatMul that
-      training's layout needs (0.35 vs 1.1 ms for [80, 12450]).
-    * The temporal layers run member by member: each member's [T, P, N] block (400 KB at
-      N = 15, P = 83) stays in cache through the ~20 elementwise passes, where the whole
-      [T, M, P, N] tensor (4 MB) goes to memory on each.
-    * Broadcasts onnxruntime runs fast: the first layer's gates expanded to [1, 1, P, N] (so
-      they broadcast over time only, not over the inner axis) and the last layer's sums over
-      time as MatMuls (`_time_sum`); together 1.21–1.25× on the trained P = 40 models
-      (following, stopping; measured against the previous graph in one process).
-    * No max shift inside the exponentials: predicates and the temporal layers' outputs lie in
-      [−1, 1], so for h ≤ 40 e^{±h·x} neither overflows nor leaves float32's normal range,
-      and e^{−h·x} = 1 / e^{h·x}.
-    """
+class _ReversedPredicates(nn.Module):
+    """signals [N, T, S] → the predicates in the deployed graph's layout [M, T', P, N]: time
+    reversed (index T − 1 is t = 0) and first, candidates last. The θ-dependent part of the
+    scorer, exported through torch.export; `_LogicGraph` writes the rest."""
 
     def __init__(self, model: ScoringLogicNetwork) -> None:
         super().__init__()
-        self.model = model
+        self.layer = model.predicates
+
+    def forward(self, signals: torch.Tensor) -> torch.Tensor:
+        rows = self.layer.predicate_major(torch.flip(signals, [1]))  # [M, P, N, T'], reversed
+        return rows.permute(0, 3, 1, 2)  # [M, T', P, N]
+
+
+class _LogicGraph:
+    """The formula part of the deployed scorer, written as ONNX nodes: predicates
+    [M, T', P, N] → ``score`` [N], ``member_scores`` [N, M]. The same function as
+    ``model(signals)`` (the export's parity check holds it to 1e−5), written node by node:
+
+    * why not torch.export: tracing the ~700-node member loop took ~20 s a type (9 types:
+      ~3 of the default repro's minutes); these nodes take milliseconds, and the scorer's
+      export (torch.export of the predicates only) 3.5–5 s (following, measured).
+    * constants folded at export: softmaxed gates, tanh of the negation weights, w∧ − w∨.
+    * time reversed and first: a reverse cumulative sum is a plain CumSum along axis 1,
+      which onnxruntime runs 3× faster than a triangular MatMul (0.35 vs 1.1 ms for
+      [80, 12450]).
+    * member by member through the temporal layers: each member's [T, P, N] block (400 KB
+      at N = 15, P = 83) stays in cache through the ~20 elementwise passes, where the whole
+      [M, T, P, N] tensor (4 MB) would go to memory on each.
+    * broadcasts onnxruntime runs fast: the first layers' gates expanded to [1, 1, P, N]
+      (they broadcast over time only), the last layer's sums over time as MatMuls with a row
+      of ones (ReduceSum over that outer axis: ~30 µs a node); together 1.21–1.25× on the
+      trained P = 40 models (measured against the graph without them).
+    * pairs last in the propositional layer ([M, N, C]): its gates broadcast as rows; both
+      inputs of every pair come from one Gather along P; the clusters are stored in
+      `tree_order`, so every tree level pairs contiguous halves instead of strided slices.
+    * no max shift inside the exponentials: predicates and the temporal layers' outputs lie
+      in [−1, 1], so for h ≤ 40 e^{±h·x} neither overflows nor leaves float32's normal
+      range, and e^{−h·x} = 1 / e^{h·x}.
+    """
+
+    def __init__(self, model: ScoringLogicNetwork, x: str, steps: int, batch_dim: str) -> None:
+        self.nodes: list = []  # onnx NodeProto
+        self.inits: list = []  # onnx TensorProto (the folded constants)
+        self.steps, self.batch_dim, self.members = steps, batch_dim, model.members
+        self._n = 0
+        with torch.no_grad():
+            self._build(model, x)
 
     @staticmethod
     def applies(model: ScoringLogicNetwork) -> bool:
@@ -75,41 +101,162 @@ class _InferenceScores(nn.Module):
             and 0 < model.hardness <= SHIFT_FREE_MAX_HARDNESS
         )
 
-    def forward(self, signals: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        m, h = self.model, self.model.hardness
-        rows = m.predicates.predicate_major(torch.flip(signals, [1]))  # [M, P, N, T'], reversed
-        x_all = rows.permute(0, 3, 1, 2)  # [M, T', P, N]: x_all[:, -1] is t = 0
+    def op(self, kind: str, *inputs: str, **attrs) -> str:
+        """Append one node; returns its output's name."""
+        from onnx import helper
+
+        self._n += 1
+        out = f"sln/{kind}_{self._n}"
+        self.nodes.append(helper.make_node(kind, list(inputs), [out], **attrs))
+        return out
+
+    def const(self, value, dtype=np.float32) -> str:
+        """A folded constant (initializer); returns its name."""
+        from onnx import numpy_helper
+
+        self._n += 1
+        name = f"sln/c_{self._n}"
+        self.inits.append(numpy_helper.from_array(np.asarray(value, dtype), name))
+        return name
+
+    def _gated(self, a: str, b: str, logits: torch.Tensor, neg_h: str, shape: tuple) -> str:
+        """`training.sln._gated`: b + (a − b)·u, u = σ(−h·(a − b))·(w∧ − w∨) + w∨."""
+        w = logits.softmax(-1).detach().numpy()  # [..., 2]
+        d = self.op("Sub", a, b)
+        u = self.op("Sigmoid", self.op("Mul", d, neg_h))
+        u = self.op("Add", self.op("Mul", u, self.const((w[..., 0] - w[..., 1]).reshape(shape))),
+                    self.const(w[..., 1].reshape(shape)))
+        return self.op("Add", b, self.op("Mul", d, u))
+
+    def _aggregate(
+        self, x: str, n: int, axis: int, logits: torch.Tensor, neg_h: str, in_tree_order: bool
+    ) -> str:
+        """`training.sln.Aggregation` of the n inputs along ``axis`` of ``x`` down to one (the
+        axis kept, size 1). ``logits`` [..., n − 1, 2]: the gates, their pair axis at
+        ``axis`` and size-1 axes where they broadcast against the inputs. A tree whose inputs
+        are stored in `tree_order` pairs contiguous halves (strided slices of the last axis
+        cost ~2× more, measured)."""
+
+        def take(start: int, end: int, step: int = 1) -> str:
+            return self.op("Slice", x, self.ints([start]), self.ints([end]), self.ints([axis]),
+                           self.ints([step]))
+
+        def gated(a: str, b: str, gates: torch.Tensor) -> str:
+            return self._gated(a, b, gates, neg_h, tuple(gates.shape[:-1]))
+
+        if n == 1:
+            return x
+        if self.mode == "chain":  # the paper's left fold: n − 1 gates in sequence
+            z = take(0, 1)
+            for i in range(1, n):
+                z = gated(z, take(i, i + 1), logits.narrow(axis, i - 1, 1))
+            return z
+        used = 0  # balanced tree: neighbours paired level by level, an odd one passes through
+        while n > 1:
+            pairs = n // 2
+            if in_tree_order:  # slot q holds the pair tree_order(next level)[q]
+                slots = torch.tensor(tree_order(n - pairs)[:pairs]) + used
+                y = gated(take(0, pairs), take(pairs, 2 * pairs),
+                          logits.index_select(axis, slots))
+            else:
+                y = gated(take(0, 2 * pairs, 2), take(1, 2 * pairs, 2),
+                          logits.narrow(axis, used, pairs))
+            used += pairs
+            x = self.op("Concat", y, take(2 * pairs, n), axis=axis) if n % 2 else y
+            n -= pairs
+        return x
+
+    def ints(self, values) -> str:
+        return self.const(values, np.int64)
+
+    def _time_sum(self, a: str) -> str:
+        """[1, T', P, N] → [1, P, N]: the sum over time as one GEMV with a row of ones."""
+        flat = self.op("Reshape", a, self.ints([self.steps, -1]))  # [T', P·N]
+        return self.op("Reshape", self.op("MatMul", self.ones, flat), self.ints([1, self.p, -1]))
+
+    def _build(self, model: ScoringLogicNetwork, x_all: str) -> None:
+        from onnx import helper
+
+        m = model
+        self.mode = m.aggregate.mode
+        n_members, p = m.members, m.predicates.num_predicates
+        self.p = p
+        self.ones = self.const(np.ones((1, self.steps)))
+        h, neg_h = self.const(m.hardness), self.const(-m.hardness)
+        n_axis = self.op("Slice", self.op("Shape", x_all), self.ints([3]), self.ints([4]))
+        gate_shape = self.op("Concat", self.ints([1, 1, p]), n_axis, axis=0)  # [1, 1, P, N]
+        if n_members > 1:  # one [1, T', P, N] block per member
+            split = self.op("Split", x_all, self.ints([1] * n_members), axis=0)
+            node = self.nodes[-1]
+            del node.output[:]
+            node.output.extend([f"{split}_{k}" for k in range(n_members)])
+            blocks = [f"{split}_{k}" for k in range(n_members)]
+        else:
+            blocks = [x_all]
         out = []
-        for k in range(m.members):
-            x = x_all[k : k + 1]  # [1, T', P, N]
+        for k, x in enumerate(blocks):
             for layer in m.temporal:
-                g = layer.gate[k : k + 1].softmax(-1)  # [1, P, 3]: G, F, identity
-                up = torch.exp(x * h)  # weights of F (soft max); 1 / up those of G
-                down = torch.reciprocal(up)
-                if layer.last:  # t = 0: reductions over all steps
-                    always = _time_sum(x * down) / _time_sum(down)  # [1, P, N]
-                    eventually = _time_sum(x * up) / _time_sum(up)
-                    x = always * g[..., 0:1] + eventually * g[..., 1:2] + x[:, -1] * g[..., 2:3]
-                else:  # suffix t' ≥ t: a prefix sum of the reversed sequence
-                    always = torch.cumsum(x * down, 1) / torch.cumsum(down, 1)
-                    eventually = torch.cumsum(x * up, 1) / torch.cumsum(up, 1)
-                    # gates expanded over N: [1, 1, P, N] broadcasts over time only
-                    ge = g[:, None, :, :, None].expand(1, 1, g.shape[1], 3, x.shape[-1])
-                    x = always * ge[..., 0, :] + eventually * ge[..., 1, :] + x * ge[..., 2, :]
-            out.append(x)
-        x = torch.cat(out, 0)  # [M, P, N]
-        c = m.propositional(x.transpose(1, 2), h)  # [M, N, C]
-        member = m.aggregate(c, h)  # [M, N]
-        return m.ensemble(member.T[None], h)[0], member.T
+                g = layer.gate[k].softmax(-1).detach().numpy()  # [P, 3]: G, F, identity
+                up = self.op("Exp", self.op("Mul", x, h))  # weights of F; 1 / up those of G
+                down = self.op("Reciprocal", up)
+                if layer.last:  # t = 0: reductions over all steps → [1, P, N]
+                    always = self.op("Div", self._time_sum(self.op("Mul", x, down)),
+                                     self._time_sum(down))
+                    eventually = self.op("Div", self._time_sum(self.op("Mul", x, up)),
+                                         self._time_sum(up))
+                    now = self.op("Gather", x, self.ints([self.steps - 1]), axis=1)  # t = 0
+                    now = self.op("Reshape", now, self.ints([1, p, -1]))
+                    gates = [self.const(g[:, i].reshape(1, p, 1)) for i in range(3)]
+                else:  # suffix t' ≥ t: a prefix sum of the reversed sequence → [1, T', P, N]
+                    axis = self.ints(1)
+                    always = self.op("Div", self.op("CumSum", self.op("Mul", x, down), axis),
+                                     self.op("CumSum", down, axis))
+                    eventually = self.op("Div", self.op("CumSum", self.op("Mul", x, up), axis),
+                                         self.op("CumSum", up, axis))
+                    now = x
+                    gates = [self.op("Expand", self.const(g[:, i].reshape(1, 1, p, 1)),
+                                     gate_shape) for i in range(3)]  # [1, 1, P, N]
+                y = self.op("Mul", always, gates[0])
+                y = self.op("Add", y, self.op("Mul", eventually, gates[1]))
+                x = self.op("Add", y, self.op("Mul", now, gates[2]))
+            out.append(x)  # [1, P, N]
+        x = self.op("Concat", *out, axis=0) if n_members > 1 else out[0]  # [M, P, N]
+        # propositional layer: every pair j < k, each input through tanh(w)·x, then ∧/∨. Both
+        # inputs in one Gather along P (a Gather along the last axis ran ~8× slower), then
+        # pairs last ([M, N, 2C]): the gates broadcast as rows, which onnxruntime runs ~1.8×
+        # faster than [M, C, 1] columns against [M, C, N] (measured)
+        prop = m.propositional
+        neg = torch.tanh(prop.neg).detach().numpy()  # [M, C, 2]
+        c = neg.shape[1]
+        order = torch.tensor(tree_order(c) if self.mode == "tree" else range(c))
+        pairs = torch.cat([prop.j[order], prop.k[order]])  # the clusters in tree order
+        neg = neg[:, order.numpy()]
+        both = self.op("Gather", x, self.ints(pairs.numpy()), axis=1)
+        both = self.op("Transpose", both, perm=[0, 2, 1])  # [M, N, 2C]: a, then b
+        both = self.op("Mul", both, self.const(neg.transpose(0, 2, 1).reshape(n_members, 1, 2 * c)))
+        a, b = self.op("Slice", both, self.ints([0]), self.ints([c]), self.ints([2])), \
+            self.op("Slice", both, self.ints([c]), self.ints([2 * c]), self.ints([2]))
+        clusters = self._gated(a, b, prop.gate[:, None, order], neg_h, (n_members, 1, c))
+        member = self._aggregate(clusters, c, 2, m.aggregate.gate[:, None], neg_h, True)
+        member = self.op("Reshape", member, self.ints([n_members, -1]))  # [M, N]
+        score = self._aggregate(member, n_members, 0, m.ensemble.gate[0, :, None], neg_h, False)
+        self.nodes.append(helper.make_node("Reshape", [score, self.ints([-1])], ["score"]))
+        self.nodes.append(helper.make_node("Transpose", [member], ["member_scores"], perm=[1, 0]))
 
+    def attach(self, proto) -> None:
+        """Append the nodes to ``proto`` (whose only output is the predicates the graph
+        reads): its outputs become ``score`` [N] and ``member_scores`` [N, M]."""
+        from onnx import TensorProto, helper
 
-def _time_sum(a: torch.Tensor) -> torch.Tensor:
-    """[1, T, P, N] → [1, P, N]: the sum over time as a MatMul with a row of ones (one
-    contiguous GEMV). ReduceSum over that outer axis took ~30 µs a node at P = 40, N = 15
-    (onnxruntime profile); this form alone made the whole graph 1.10× faster (measured)."""
-    t = a.shape[1]
-    ones = torch.ones(1, t, dtype=a.dtype, device=a.device)
-    return (ones @ a.reshape(t, -1)).reshape(a.shape[2:])[None]
+        graph = proto.graph
+        graph.node.extend(self.nodes)
+        graph.initializer.extend(self.inits)
+        del graph.output[:]
+        graph.output.extend([
+            helper.make_tensor_value_info("score", TensorProto.FLOAT, [self.batch_dim]),
+            helper.make_tensor_value_info("member_scores", TensorProto.FLOAT,
+                                          [self.batch_dim, self.members]),
+        ])
 
 
 class _Predicates(nn.Module):
@@ -121,7 +268,26 @@ class _Predicates(nn.Module):
         return self.layer(signals).permute(1, 0, 2, 3)  # [M, N, T, P] → [N, M, T, P]
 
 
-def _export(module: nn.Module, example: torch.Tensor, path: Path, outputs: list[str]) -> None:
+def tree_order(n: int) -> list[int]:
+    """The storage order of a tree aggregation's n inputs in which every level pairs the
+    first half with the second: level pairs (2i, 2i + 1) are stored at slots q and p + q
+    (p = n // 2, pair i = the next level's order[q]), an odd last input last. Each order
+    ends with n − 1, so the odd input that passes through stays last on the next level."""
+    if n == 1:
+        return [0]
+    p = n // 2
+    nxt = tree_order(n - p)[:p]
+    return [2 * i for i in nxt] + [2 * i + 1 for i in nxt] + ([n - 1] if n % 2 else [])
+
+
+def _export(
+    module: nn.Module,
+    example: torch.Tensor,
+    path: Path,
+    outputs: list[str],
+    extend: Callable | None = None,
+) -> None:
+    """torch.export → ONNX at ``path`` (atomic); ``extend(proto)`` may append nodes first."""
     module.eval()
     n = torch.export.Dim("N", min=1, max=100_000)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -138,7 +304,27 @@ def _export(module: nn.Module, example: torch.Tensor, path: Path, outputs: list[
             verbose=False,
         )
         program.save(str(tmp))
+    if extend is not None:
+        import onnx
+
+        proto = onnx.load(str(tmp))
+        extend(proto)
+        onnx.save(proto, str(tmp))
     os.replace(tmp, path)
+
+
+def _export_scorer(model: ScoringLogicNetwork, example: torch.Tensor, path: Path) -> None:
+    """scorer.onnx: torch.export for the predicates (θ inside), `_LogicGraph` for the rest; or,
+    where the logic graph does not apply, the training graph through torch.export."""
+    if not _LogicGraph.applies(model):
+        _export(_Scores(model), example, path, ["score", "member_scores"])
+        return
+
+    def extend(proto) -> None:
+        batch = proto.graph.input[0].type.tensor_type.shape.dim[0].dim_param or "N"
+        _LogicGraph(model, "x_rev", example.shape[1], batch).attach(proto)
+
+    _export(_ReversedPredicates(model), example, path, ["x_rev"], extend)
 
 
 def _set_metadata(path: Path, meta: dict[str, str]) -> None:
@@ -202,8 +388,7 @@ def export(
     caps = np.array([sig.cap if sig.cap is not None else 10.0 for sig in SIGNALS], np.float32)[:s]
     example = torch.from_numpy(random_windows(3, steps, caps, seed))
     scorer, preds = out_dir / "scorer.onnx", out_dir / "predicates.onnx"
-    graph = _InferenceScores(model) if _InferenceScores.applies(model) else _Scores(model)
-    _export(graph, example, scorer, ["score", "member_scores"])
+    _export_scorer(model, example, scorer)
     _export(_Predicates(model), example, preds, ["predicates"])
     props = {
         "scenario_type": str(meta["scenario_type"]),

@@ -810,8 +810,7 @@ class PredicateLayer(nn.Module):
             plain = len(p.clauses) == 1 and len(p.clauses[0]) == 1
             if plain and p.clauses[0][0].kind in ("linear", "abs"):
                 bulk.append(coefficients(p, p.clauses[0][0]))
-            else:  # computed by the general path; a zero placeholder row in the bulk
-                bulk.append({"x": 0, "a": 0.0, "c": 0.0, "theta": one, "b": 0.0})
+            else:  # computed by the general path
                 special.append(p)
         self._register("bulk", bulk, "x a c theta b")
 
@@ -836,10 +835,13 @@ class PredicateLayer(nn.Module):
                 n += len(clause)
         clause_pos = self._table("clause", clause_rows)
         pred_pos = self._table("pred", [[clause_pos[c] for c in cs] for cs in pred_clauses])
-        out_pos = [self.names.index(p.name) for p in special]
-        # the general path's results come out in internal order; index_copy puts them in place
+        # [bulk rows; general results in internal order] → catalogue order: one gather
+        # (an index_copy into the bulk exports to two transposes around a ScatterND, 3× the
+        # time of a Gather in onnxruntime; measured)
         internal = sorted(range(len(special)), key=lambda i: pred_pos[i])
-        self._const("special_pos", _idx(out_pos[i] for i in internal))
+        rank = {special[i].name: len(bulk) + r for r, i in enumerate(internal)}
+        plain = iter(range(len(bulk)))
+        self._const("final_order", _idx(rank[n] if n in rank else next(plain) for n in self.names))
 
     def _const(self, name: str, value: Tensor) -> None:
         """A constant table derived from the declarations (not saved: `state_dict()` holds only
@@ -952,7 +954,7 @@ class PredicateLayer(nn.Module):
                                  getattr(self, f"{prefix}_a"),
                                  s.index_select(0, getattr(self, f"{prefix}_x")))
 
-        out = rows("bulk")  # [M, P, R]
+        out = rows("bulk")  # [M, P_bulk, R] (all P when none is general)
         if self.has_general:
             terms = rows("gen")  # [M, N, R]
             if self.n_extra:  # the last rows: + b2·θ·s2 + e·max(σ·q, 0)²/θ
@@ -964,5 +966,5 @@ class PredicateLayer(nn.Module):
                 terms = torch.cat([terms[:, :n_plain], terms[:, n_plain:] + extra], 1)
             clauses = self._reduce("clause", terms, "min")  # [M, C, R]
             special = self._reduce("pred", clauses, "max")  # [M, P_general, R]
-            out = out.index_copy(1, self.special_pos, special)  # [M, P, R]
+            out = torch.cat([out, special], 1).index_select(1, self.final_order)  # [M, P, R]
         return out

@@ -173,31 +173,58 @@ def test_explain_skips_a_contradictory_formula(exported, monkeypatch) -> None:
     assert all("InDrivable" in v.rule for v in why[1])
 
 
-@pytest.mark.parametrize(("layers", "mode", "hardness"), [(1, "tree", 30.0), (3, "chain", 40.0)])
-def test_the_inference_graph_computes_the_trained_function(layers, mode, hardness) -> None:
-    """export.onnx._InferenceScores (time reversed and first, member by member, no max shift)
-    is the same function as the network, with random gates and inputs that saturate the
-    predicates (the no-shift exponentials at their largest)."""
-    from export.onnx import _InferenceScores
+@pytest.mark.parametrize(
+    ("layers", "mode", "hardness", "members", "names"),
+    [(1, "tree", 30.0, 3, 5), (3, "chain", 40.0, 3, 5), (2, "tree", 40.0, 4, 11),
+     (2, "tree", 20.0, 1, 2)],
+)
+def test_the_deployed_graph_computes_the_trained_function(
+    tmp_path: Path, layers: int, mode: str, hardness: float, members: int, names: int
+) -> None:
+    """scorer.onnx's hand-written logic part (export.onnx._LogicGraph: time reversed and
+    first, member by member, no max shift, folded gates, clusters in tree order) is the
+    same function as the network, with random gates and inputs that saturate the predicates
+    (the no-shift exponentials at their largest); 11 predicates give 55 clusters, an odd
+    count on several tree levels; 1 member and 2 predicates leave nothing to aggregate."""
+    from export.onnx import _export_scorer, _LogicGraph, session
     from features.predicates import PredicateLayer
 
-    names = ["InDrivable", "SafeTTC", "Comfortable", "TrafficLightRed", "LeadClose"]
-    layer = PredicateLayer(names, SIGNAL_NAMES, members=3, jitter=0.05)
-    net = ScoringLogicNetwork(layer, members=3, temporal_layers=layers, hardness=hardness,
-                              aggregation=mode, seed=1).eval()
+    pool = ["InDrivable", "SafeTTC", "Comfortable", "TrafficLightRed", "LeadClose", "EgoFast",
+            "EgoStopped", "NoCollision", "SpeedLimit", "SmoothSteering", "InIntersection"]
+    layer = PredicateLayer(pool[:names], SIGNAL_NAMES, members=members, jitter=0.05)
+    net = ScoringLogicNetwork(layer, members=members, temporal_layers=layers,
+                              hardness=hardness, aggregation=mode, seed=1).eval()
     gen = torch.Generator().manual_seed(3)
     with torch.no_grad():
         for t in net.temporal:
             t.gate.copy_(3 * torch.randn(t.gate.shape, generator=gen))
-        net.propositional.gate.copy_(3 * torch.randn(net.propositional.gate.shape, generator=gen))
-        net.aggregate.gate.copy_(3 * torch.randn(net.aggregate.gate.shape, generator=gen))
-    assert _InferenceScores.applies(net)
-    x = torch.from_numpy(np.random.default_rng(4).uniform(-50, 50, (9, 80, len(SIGNAL_NAMES)))
-                         .astype(np.float32))
+        for layer in (net.propositional, net.aggregate, net.ensemble):
+            layer.gate.copy_(3 * torch.randn(layer.gate.shape, generator=gen))
+    assert _LogicGraph.applies(net)
+    x = np.random.default_rng(4).uniform(-50, 50, (9, 80, len(SIGNAL_NAMES))).astype(np.float32)
+    _export_scorer(net, torch.from_numpy(x[:3]), tmp_path / "scorer.onnx")
     with torch.no_grad():
-        want, want_m = net(x)
-        got, got_m = _InferenceScores(net)(x)
+        want, want_m = net(torch.from_numpy(x))
+    got, got_m = session(tmp_path / "scorer.onnx").run(["score", "member_scores"], {"signals": x})
     assert want_m.std() > 0.01  # the members' scores vary: a real comparison
-    assert (got - want).abs().max() <= 1e-5 and (got_m - want_m).abs().max() <= 1e-5
+    assert np.abs(got - want.numpy()).max() <= 1e-5
+    assert np.abs(got_m - want_m.numpy()).max() <= 1e-5
     net.hardness = 41.0  # beyond the no-shift range: the export keeps the training graph
-    assert not _InferenceScores.applies(net)
+    assert not _LogicGraph.applies(net)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 7, 8, 55, 780, 3403])
+def test_tree_order_pairs_contiguous_halves_like_the_neighbour_tree(n: int) -> None:
+    """Evaluating a tree level by level on `tree_order`-stored inputs with contiguous halves
+    combines exactly the inputs the neighbour tree (`training.sln.Aggregation`) does."""
+    from export.onnx import tree_order
+
+    order = tree_order(n)
+    assert sorted(order) == list(range(n))
+    neighbour = [frozenset([i]) for i in range(n)]  # sets of inputs each value combines
+    halves = [frozenset([i]) for i in order]
+    while len(neighbour) > 1:
+        p = len(neighbour) // 2
+        neighbour = [neighbour[2 * i] | neighbour[2 * i + 1] for i in range(p)] + neighbour[2 * p:]
+        halves = [halves[q] | halves[p + q] for q in range(p)] + halves[2 * p:]
+        assert halves == [neighbour[i] for i in tree_order(len(neighbour))]
