@@ -81,7 +81,9 @@ class Centreline:
 
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(s, lateral) of points xy [..., 2] on the polyline (+ left): the nearer foot on the
-        two segments around the nearest vertex (vertices are ≤ 1 m apart)."""
+        two segments around the nearest vertex (vertices are ≤ 1 m apart). A point equal to
+        the one before it (in C order) reuses its result: pass a standing agent's steps in a
+        row."""
         p = np.asarray(xy, dtype=np.float64)
         flat = np.ascontiguousarray(p.reshape(-1, 2))
         best_s, best_lat = _project_near(flat, np.ascontiguousarray(self.xy, np.float64),
@@ -98,11 +100,16 @@ def _project_near(
 
     The nearest vertex by a full scan of the K ≈ 100–300 vertices: for 4,800 points this is
     1.4 ms per call against 3.3–3.6 ms for the cKDTree query and numpy foot computation it
-    replaced (measured; a scan that skips vertices by the triangle inequality was slower)."""
+    replaced (measured; a scan that skips vertices by the triangle inequality was slower).
+    A repeat of the previous point copies its result (24–68 % of the agents' steps in the
+    synthetic scenes stand still)."""
     q, n, last = flat.shape[0], xy.shape[0], s.shape[0] - 2
     out_s, out_lat = np.zeros(q), np.zeros(q)
     for i in range(q):
         px, py = flat[i, 0], flat[i, 1]
+        if i > 0 and px == flat[i - 1, 0] and py == flat[i - 1, 1]:  # the same point again
+            out_s[i], out_lat[i] = out_s[i - 1], out_lat[i - 1]
+            continue
         k, near = 0, np.inf
         for j in range(n):
             d = (xy[j, 0] - px) ** 2 + (xy[j, 1] - py) ** 2
@@ -202,7 +209,8 @@ def _idm_rollout(
     a = scene.agents
     # agents' future along the line: [T, A] s, lateral, speed along the line
     if a.num_agents:
-        s_ag, lat_ag = line.project(np.stack([a.x, a.y], -1))
+        # agent-major [A, T]: a standing agent's repeated points follow each other (`project`)
+        s_ag, lat_ag = (v.T for v in line.project(np.stack([a.x.T, a.y.T], -1)))
         _, _, h_line = line.at(s_ag)
         v_ag = a.vx * np.cos(h_line) + a.vy * np.sin(h_line)
         rel = a.heading - h_line  # [T, A] agent heading relative to the line

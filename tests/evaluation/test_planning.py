@@ -85,6 +85,7 @@ def test_centreline_projection_is_the_nearest_foot_around_the_nearest_vertex() -
         xy = np.column_stack([np.cumsum(step * np.cos(h)), np.cumsum(step * np.sin(h))])
         line = Centreline(xy, np.cumsum(step), h, np.zeros(k, int), 10.0, 0.0)
         pts = xy[rng.integers(0, k, (6, 25))] + rng.normal(0, [1.0, 10.0][trial % 2], (6, 25, 2))
+        pts[:, 5:12] = pts[:, 5:6]  # a point repeated in a row reuses its result: still exact
         s, lat = line.project(pts)
         assert s.shape == lat.shape == (6, 25)
         want_s, want_lat = _project_reference(line, pts.reshape(-1, 2))
