@@ -1,6 +1,7 @@
 """Benchmark: scorer latency (one call scores all candidates) for N = 1, 15, 256 candidates,
 P = 83 predicates, M = 10 members, one thread: onnxruntime vs torch eager on the same model vs
-the crisp rules evaluated in numpy, p50/p99 in one run. A second ONNX graph of the same model
+the crisp rules evaluated in numpy, p50/p99 in one run, the calls interleaved (the box's
+speed drifts). A second ONNX graph of the same model
 in training's layout (`export.onnx._Scores`) shows what the deployed graph's rearrangement
 (`export.onnx._LogicGraph`) gains:
 
@@ -24,14 +25,20 @@ from features.predicates import NAMES, PredicateLayer
 from training.sln import ScoringLogicNetwork
 
 
-def timeit(fn, repeats: int) -> np.ndarray:
-    fn()
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return np.array(out) * 1e3
+def timeit(fns: dict[str, tuple], repeats: int) -> dict[str, np.ndarray]:
+    """ms per call of each ``fns[name] = (fn, every)``, interleaved: round r times each fn
+    whose ``r % every == 0``. The box's speed drifts by ~30 % over minutes (measured), so
+    implementations timed one after another would compare different speeds."""
+    out: dict[str, list[float]] = {k: [] for k in fns}
+    for fn, _ in fns.values():
+        fn()  # warm-up
+    for r in range(repeats):
+        for name, (fn, every) in fns.items():
+            if r % every == 0:
+                t0 = time.perf_counter()
+                fn()
+                out[name].append(time.perf_counter() - t0)
+    return {k: np.array(v) * 1e3 for k, v in out.items()}
 
 
 def main() -> None:
@@ -64,16 +71,24 @@ def main() -> None:
     for n in (1, 15, 256):
         x = rng.uniform(-5, 5, (n, 80, len(SIGNAL_NAMES))).astype(np.float32)
         xt = torch.from_numpy(x)
-        onnx_t = timeit(lambda x=x: sess.run(["score"], {"signals": x}), args.repeats)
-        plain_t = timeit(lambda x=x: plain.run(["score"], {"signals": x}), args.repeats)
         want, got = plain.run(["score"], {"signals": x})[0], sess.run(["score"], {"signals": x})[0]
         assert np.abs(want - got).max() <= onnx_export.PARITY_TOL, "the two graphs differ"
-        with torch.no_grad():
-            torch_t = timeit(lambda xt=xt: model(xt), max(args.repeats // 4, 10))
         pv = preds.run(["predicates"], {"signals": x})[0]  # [N, M, T, P]: each member's θ
-        crisp_t = timeit(
-            lambda pv=pv: rules.evaluate_all(formula, pv, names), max(args.repeats // 4, 10)
+
+        def torch_call(xt=xt) -> None:
+            with torch.no_grad():
+                model(xt)
+
+        t = timeit(
+            {
+                "onnx": (lambda x=x: sess.run(["score"], {"signals": x}), 1),
+                "plain": (lambda x=x: plain.run(["score"], {"signals": x}), 1),
+                "torch": (torch_call, 4),
+                "crisp": (lambda pv=pv: rules.evaluate_all(formula, pv, names), 4),
+            },
+            args.repeats,
         )
+        onnx_t, plain_t, torch_t, crisp_t = t["onnx"], t["plain"], t["torch"], t["crisp"]
         for name, t in (
             ("onnxruntime (fused graph, 1 thread)", onnx_t),
             ("onnxruntime, training's layout (`_Scores`, 1 thread)", plain_t),
