@@ -313,18 +313,50 @@ def _export(
     os.replace(tmp, path)
 
 
-def _export_scorer(model: ScoringLogicNetwork, example: torch.Tensor, path: Path) -> None:
-    """scorer.onnx: torch.export for the predicates (θ inside), `_LogicGraph` for the rest; or,
-    where the logic graph does not apply, the training graph through torch.export."""
+def _export_scorer(
+    model: ScoringLogicNetwork, example: torch.Tensor, path: Path, predicates_path: Path
+) -> None:
+    """scorer.onnx and predicates.onnx: torch.export for the predicates (θ inside), then
+    `_LogicGraph` for the rest of the scorer, and one reverse + transpose for predicates.onnx
+    (one torch.export a type, not two: each builds torchlib's registry and traces anew,
+    ~3–5 s). Where the logic graph does not apply, both through torch.export."""
     if not _LogicGraph.applies(model):
         _export(_Scores(model), example, path, ["score", "member_scores"])
+        _export(_Predicates(model), example, predicates_path, ["predicates"])
         return
 
     def extend(proto) -> None:
+        import onnx
+
         batch = proto.graph.input[0].type.tensor_type.shape.dim[0].dim_param or "N"
+        preds = onnx.ModelProto()
+        preds.CopyFrom(proto)
+        _natural_predicates(preds, "x_rev", batch, model.members)
+        tmp = predicates_path.with_name(f".{predicates_path.name}.tmp")
+        onnx.save(preds, str(tmp))
+        os.replace(tmp, predicates_path)
         _LogicGraph(model, "x_rev", example.shape[1], batch).attach(proto)
 
     _export(_ReversedPredicates(model), example, path, ["x_rev"], extend)
+
+
+def _natural_predicates(proto, x_rev: str, batch: str, members: int) -> None:
+    """Turn the graph whose output is ``x_rev`` [M, T', P, N] (`_ReversedPredicates`) into
+    predicates.onnx: output ``predicates`` [N, M, T, P], time in its natural order."""
+    from onnx import TensorProto, helper, numpy_helper
+
+    g = proto.graph
+    for name, value in (("pred/start", [-1]), ("pred/end", [-(2**63)]), ("pred/axis", [1]),
+                        ("pred/step", [-1])):
+        g.initializer.append(numpy_helper.from_array(np.array(value, np.int64), name))
+    g.node.extend([
+        helper.make_node("Slice", [x_rev, "pred/start", "pred/end", "pred/axis", "pred/step"],
+                         ["pred/forward"]),  # time reversed back: [M, T, P, N]
+        helper.make_node("Transpose", ["pred/forward"], ["predicates"], perm=[3, 0, 1, 2]),
+    ])
+    del g.output[:]
+    g.output.append(helper.make_tensor_value_info(
+        "predicates", TensorProto.FLOAT, [batch, members, None, None]))
 
 
 def _set_metadata(path: Path, meta: dict[str, str]) -> None:
@@ -388,8 +420,7 @@ def export(
     caps = np.array([sig.cap if sig.cap is not None else 10.0 for sig in SIGNALS], np.float32)[:s]
     example = torch.from_numpy(random_windows(3, steps, caps, seed))
     scorer, preds = out_dir / "scorer.onnx", out_dir / "predicates.onnx"
-    _export_scorer(model, example, scorer)
-    _export(_Predicates(model), example, preds, ["predicates"])
+    _export_scorer(model, example, scorer, preds)
     props = {
         "scenario_type": str(meta["scenario_type"]),
         "signal_names": json.dumps(list(meta["signal_names"])),

@@ -184,7 +184,8 @@ def test_the_deployed_graph_computes_the_trained_function(
     """scorer.onnx's hand-written logic part (export.onnx._LogicGraph: time reversed and
     first, member by member, no max shift, folded gates, clusters in tree order) is the
     same function as the network, with random gates and inputs that saturate the predicates
-    (the no-shift exponentials at their largest); 11 predicates give 55 clusters, an odd
+    (the no-shift exponentials at their largest), and predicates.onnx, cut from the same
+    export, gives each member's predicates [N, M, T, P]; 11 predicates give 55 clusters, an odd
     count on several tree levels; 1 member and 2 predicates leave nothing to aggregate."""
     from export.onnx import _export_scorer, _LogicGraph, session
     from features.predicates import PredicateLayer
@@ -202,10 +203,14 @@ def test_the_deployed_graph_computes_the_trained_function(
             layer.gate.copy_(3 * torch.randn(layer.gate.shape, generator=gen))
     assert _LogicGraph.applies(net)
     x = np.random.default_rng(4).uniform(-50, 50, (9, 80, len(SIGNAL_NAMES))).astype(np.float32)
-    _export_scorer(net, torch.from_numpy(x[:3]), tmp_path / "scorer.onnx")
+    _export_scorer(net, torch.from_numpy(x[:3]), tmp_path / "scorer.onnx",
+                   tmp_path / "predicates.onnx")
     with torch.no_grad():
         want, want_m = net(torch.from_numpy(x))
+        want_p = net.predicates(torch.from_numpy(x)).permute(1, 0, 2, 3).numpy()
     got, got_m = session(tmp_path / "scorer.onnx").run(["score", "member_scores"], {"signals": x})
+    got_p = session(tmp_path / "predicates.onnx").run(["predicates"], {"signals": x})[0]
+    assert got_p.shape == want_p.shape and np.abs(got_p - want_p).max() <= 1e-5
     assert want_m.std() > 0.01  # the members' scores vary: a real comparison
     assert np.abs(got - want.numpy()).max() <= 1e-5
     assert np.abs(got_m - want_m.numpy()).max() <= 1e-5
