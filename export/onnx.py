@@ -185,14 +185,10 @@ class _LogicGraph:
         h, neg_h = self.const(m.hardness), self.const(-m.hardness)
         n_axis = self.op("Slice", self.op("Shape", x_all), self.ints([3]), self.ints([4]))
         gate_shape = self.op("Concat", self.ints([1, 1, p]), n_axis, axis=0)  # [1, 1, P, N]
-        if n_members > 1:  # one [1, T', P, N] block per member
-            split = self.op("Split", x_all, self.ints([1] * n_members), axis=0)
-            node = self.nodes[-1]
-            del node.output[:]
-            node.output.extend([f"{split}_{k}" for k in range(n_members)])
-            blocks = [f"{split}_{k}" for k in range(n_members)]
-        else:
-            blocks = [x_all]
+        self._n += 1  # one [1, T', P, N] block per member
+        blocks = [f"sln/Split_{self._n}_{k}" for k in range(n_members)]
+        self.nodes.append(helper.make_node("Split", [x_all, self.ints([1] * n_members)], blocks,
+                                           axis=0))
         out = []
         for k, x in enumerate(blocks):
             for layer in m.temporal:
@@ -220,7 +216,7 @@ class _LogicGraph:
                 y = self.op("Add", y, self.op("Mul", eventually, gates[1]))
                 x = self.op("Add", y, self.op("Mul", now, gates[2]))
             out.append(x)  # [1, P, N]
-        x = self.op("Concat", *out, axis=0) if n_members > 1 else out[0]  # [M, P, N]
+        x = self.op("Concat", *out, axis=0)  # [M, P, N]
         # propositional layer: every pair j < k, each input through tanh(w)·x, then ∧/∨. Both
         # inputs in one Gather along P (a Gather along the last axis ran ~8× slower), then
         # pairs last ([M, N, 2C]): the gates broadcast as rows, which onnxruntime runs ~1.8×
@@ -313,6 +309,15 @@ def _export(
     os.replace(tmp, path)
 
 
+def _save(proto, path: Path) -> None:
+    """onnx.save, atomically (temp file + rename)."""
+    import onnx
+
+    tmp = path.with_name(f".{path.name}.tmp")
+    onnx.save(proto, str(tmp))
+    os.replace(tmp, path)
+
+
 def _export_scorer(
     model: ScoringLogicNetwork, example: torch.Tensor, path: Path, predicates_path: Path
 ) -> None:
@@ -332,9 +337,7 @@ def _export_scorer(
         preds = onnx.ModelProto()
         preds.CopyFrom(proto)
         _natural_predicates(preds, "x_rev", batch, model.members)
-        tmp = predicates_path.with_name(f".{predicates_path.name}.tmp")
-        onnx.save(preds, str(tmp))
-        os.replace(tmp, predicates_path)
+        _save(preds, predicates_path)
         _LogicGraph(model, "x_rev", example.shape[1], batch).attach(proto)
 
     _export(_ReversedPredicates(model), example, path, ["x_rev"], extend)
@@ -367,9 +370,7 @@ def _set_metadata(path: Path, meta: dict[str, str]) -> None:
     for k, v in meta.items():
         proto.metadata_props.add(key=k, value=v)
     onnx.checker.check_model(proto, full_check=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    onnx.save(proto, str(tmp))
-    os.replace(tmp, path)
+    _save(proto, path)
 
 
 def session(path: Path, threads: int = 1):
