@@ -1,6 +1,7 @@
 """Benchmark: scorer latency (one call scores all candidates) for N = 1, 15, 256 candidates,
 P = 83 predicates, M = 10 members, one thread: onnxruntime vs torch eager on the same model vs
-the crisp rules evaluated in numpy, p50/p99 in one run, the calls interleaved (the box's
+the crisp rules evaluated in numpy and as an ONNX graph (`export.onnx.crisp_scorer`, what the
+evaluation's crisp scorer runs), p50/p99 in one run, the calls interleaved (the box's
 speed drifts). A second ONNX graph of the same model
 in training's layout (`export.onnx._Scores`) shows what the deployed graph's rearrangement
 (`export.onnx._LogicGraph`) gains:
@@ -65,6 +66,8 @@ def main() -> None:
                         ["score", "member_scores"])
     plain = onnx_export.session(tmp / "plain.onnx", threads=1)
     preds = onnx_export.session(tmp / "predicates.onnx", threads=1)
+    crisp_graph = onnx_export.session(
+        onnx_export.crisp_scorer(model, tmp / "scorer.onnx").SerializeToString(), threads=1)
     formula = rules.extract(model)  # the crisp ensemble formula
     rng = np.random.default_rng(0)
     rows = []
@@ -74,6 +77,9 @@ def main() -> None:
         want, got = plain.run(["score"], {"signals": x})[0], sess.run(["score"], {"signals": x})[0]
         assert np.abs(want - got).max() <= onnx_export.PARITY_TOL, "the two graphs differ"
         pv = preds.run(["predicates"], {"signals": x})[0]  # [N, M, T, P]: each member's θ
+        with torch.no_grad():
+            hard = model(xt, hard=True)[0].numpy()
+        assert np.abs(crisp_graph.run(["score"], {"signals": x})[0] - hard).max() <= 1e-5
 
         def torch_call(xt=xt) -> None:
             with torch.no_grad():
@@ -85,15 +91,18 @@ def main() -> None:
                 "plain": (lambda x=x: plain.run(["score"], {"signals": x}), 1),
                 "torch": (torch_call, 4),
                 "crisp": (lambda pv=pv: rules.evaluate_all(formula, pv, names), 4),
+                "crisp_graph": (lambda x=x: crisp_graph.run(["score"], {"signals": x}), 1),
             },
             args.repeats,
         )
         onnx_t, plain_t, torch_t, crisp_t = t["onnx"], t["plain"], t["torch"], t["crisp"]
+        crisp_graph_t = t["crisp_graph"]
         for name, t in (
             ("onnxruntime (fused graph, 1 thread)", onnx_t),
             ("onnxruntime, training's layout (`_Scores`, 1 thread)", plain_t),
             ("torch eager (same model, 1 thread)", torch_t),
             ("crisp rules in numpy (ensemble formula, predicates given)", crisp_t),
+            ("crisp rules, onnxruntime (hard-mode graph, 1 thread)", crisp_graph_t),
         ):
             rows.append(
                 (n, name, np.median(t), np.percentile(t, 99), np.median(torch_t) / np.median(t))

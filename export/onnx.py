@@ -128,9 +128,12 @@ class _LogicGraph:
                     self.const(w[..., 1].reshape(shape)))
         return self.op("Add", b, self.op("Mul", d, u))
 
-    def _aggregate(
-        self, x: str, n: int, axis: int, logits: torch.Tensor, neg_h: str, in_tree_order: bool
-    ) -> str:
+    def _pair(self, a: str, b: str, logits: torch.Tensor) -> str:
+        """One gated ∧/∨ of a and b; ``logits`` [..., 2] broadcast against them."""
+        return self._gated(a, b, logits, self.neg_h, tuple(logits.shape[:-1]))
+
+    def _aggregate(self, x: str, n: int, axis: int, logits: torch.Tensor, in_tree_order: bool
+                   ) -> str:
         """`training.sln.Aggregation` of the n inputs along ``axis`` of ``x`` down to one (the
         axis kept, size 1). ``logits`` [..., n − 1, 2]: the gates, their pair axis at
         ``axis`` and size-1 axes where they broadcast against the inputs. A tree whose inputs
@@ -141,26 +144,23 @@ class _LogicGraph:
             return self.op("Slice", x, self.ints([start]), self.ints([end]), self.ints([axis]),
                            self.ints([step]))
 
-        def gated(a: str, b: str, gates: torch.Tensor) -> str:
-            return self._gated(a, b, gates, neg_h, tuple(gates.shape[:-1]))
-
         if n == 1:
             return x
         if self.mode == "chain":  # the paper's left fold: n − 1 gates in sequence
             z = take(0, 1)
             for i in range(1, n):
-                z = gated(z, take(i, i + 1), logits.narrow(axis, i - 1, 1))
+                z = self._pair(z, take(i, i + 1), logits.narrow(axis, i - 1, 1))
             return z
         used = 0  # balanced tree: neighbours paired level by level, an odd one passes through
         while n > 1:
             pairs = n // 2
             if in_tree_order:  # slot q holds the pair tree_order(next level)[q]
                 slots = torch.tensor(tree_order(n - pairs)[:pairs]) + used
-                y = gated(take(0, pairs), take(pairs, 2 * pairs),
-                          logits.index_select(axis, slots))
+                y = self._pair(take(0, pairs), take(pairs, 2 * pairs),
+                               logits.index_select(axis, slots))
             else:
-                y = gated(take(0, 2 * pairs, 2), take(1, 2 * pairs, 2),
-                          logits.narrow(axis, used, pairs))
+                y = self._pair(take(0, 2 * pairs, 2), take(1, 2 * pairs, 2),
+                               logits.narrow(axis, used, pairs))
             used += pairs
             x = self.op("Concat", y, take(2 * pairs, n), axis=axis) if n % 2 else y
             n -= pairs
@@ -182,7 +182,8 @@ class _LogicGraph:
         n_members, p = m.members, m.predicates.num_predicates
         self.p = p
         self.ones = self.const(np.ones((1, self.steps)))
-        h, neg_h = self.const(m.hardness), self.const(-m.hardness)
+        h = self.const(m.hardness)
+        neg_h = self.neg_h = self.const(-m.hardness)
         n_axis = self.op("Slice", self.op("Shape", x_all), self.ints([3]), self.ints([4]))
         gate_shape = self.op("Concat", self.ints([1, 1, p]), n_axis, axis=0)  # [1, 1, P, N]
         self._n += 1  # one [1, T', P, N] block per member
@@ -233,9 +234,9 @@ class _LogicGraph:
         a, b = self.op("Slice", both, self.ints([0]), self.ints([c]), self.ints([2])), \
             self.op("Slice", both, self.ints([c]), self.ints([2 * c]), self.ints([2]))
         clusters = self._gated(a, b, prop.gate[:, None, order], neg_h, (n_members, 1, c))
-        member = self._aggregate(clusters, c, 2, m.aggregate.gate[:, None], neg_h, True)
+        member = self._aggregate(clusters, c, 2, m.aggregate.gate[:, None], True)
         member = self.op("Reshape", member, self.ints([n_members, -1]))  # [M, N]
-        score = self._aggregate(member, n_members, 0, m.ensemble.gate[0, :, None], neg_h, False)
+        score = self._aggregate(member, n_members, 0, m.ensemble.gate[0, :, None], False)
         self.nodes.append(helper.make_node("Reshape", [score, self.ints([-1])], ["score"]))
         self.nodes.append(helper.make_node("Transpose", [member], ["member_scores"], perm=[1, 0]))
 
@@ -253,6 +254,129 @@ class _LogicGraph:
             helper.make_tensor_value_info("member_scores", TensorProto.FLOAT,
                                           [self.batch_dim, self.members]),
         ])
+
+
+class _CrispGraph(_LogicGraph):
+    """The crisp reading of the formula part (``model(signals, hard=True)``, the extracted
+    rules before simplification) as ONNX nodes over the same predicates [M, T', P, N]:
+    argmax of every selection gate, sign of every negation weight (with the model's
+    ``crisp_off`` / ``crisp_and`` readings), exact min/max. The evaluation's crisp scorer
+    runs it (`crisp_scorer`); torch eager in hard mode was its slowest scorer.
+
+    * members and predicates flattened into the outer axis, [M·P, T', N]: each temporal
+      operator runs once, on the rows whose gate selects it, gathered as contiguous blocks
+      (one Gather each, along an inner axis they took ~2 ms), concatenated in that order;
+      the next gather's indices go through the permutation, so no Gather restores it.
+    * G and F over t' ≥ t (no CumMin / CumMax op in ONNX): a prefix min / max of the
+      reversed sequence in ⌈log₂ T⌉ doubling steps, min(y, y shifted by s) with ±inf padding.
+    * a switched-off literal reads as the negated other input of its pair: folded into the
+      pair's gather indices and signs.
+    """
+
+    @staticmethod
+    def applies(model: ScoringLogicNetwork) -> bool:
+        return hasattr(model.predicates, "predicate_major")
+
+    def _pair(self, a: str, b: str, logits: torch.Tensor) -> str:
+        """`training.sln._gated` in hard mode: ∧ (min) where the ∧ logit is ≥ the ∨ one."""
+        mask = (logits[..., 0] >= logits[..., 1]).numpy()
+        return self.op("Where", self.const(mask, np.bool_), self.op("Min", a, b),
+                       self.op("Max", a, b))
+
+    def _scan(self, y: str, kind: str) -> str:
+        """Prefix min / max along axis 1 of [k, T', N] (the suffix G / F in natural time)."""
+        pad = self.const(np.inf if kind == "Min" else -np.inf)
+        s = 1
+        while s < self.steps:
+            head = self.op("Slice", y, self.ints([0]), self.ints([self.steps - s]), self.ints([1]))
+            shifted = self.op("Pad", head, self.ints([0, s, 0, 0, 0, 0]), pad)
+            y = self.op(kind, y, shifted)
+            s *= 2
+        return y
+
+    def _build(self, model: ScoringLogicNetwork, x_all: str) -> None:
+        from onnx import helper
+
+        m = model
+        self.mode = m.aggregate.mode
+        n_members, p, steps = m.members, m.predicates.num_predicates, self.steps
+        x = self.op("Transpose", x_all, perm=[0, 2, 1, 3])  # [M, P, T', N]
+        x = self.op("Reshape", x, self.ints([n_members * p, steps, -1]))  # [M·P, T', N]
+        at = np.arange(n_members * p)  # row of x that holds member·P + predicate
+        for layer in m.temporal:
+            pick = layer.gate.argmax(-1).reshape(-1).numpy()  # [M·P]: 0 G, 1 F, 2 identity
+            parts, cols = [], []
+            for which in range(3):
+                idx = np.flatnonzero(pick == which)
+                if not len(idx):
+                    continue
+                rows = at[idx]
+                y = x if np.array_equal(rows, np.arange(len(at))) else self.op(
+                    "Gather", x, self.ints(rows), axis=0)
+                if layer.last:  # t = 0 (index T' − 1, time reversed) → [k, N]
+                    y = (self.op("ReduceMin", y, self.ints([1]), keepdims=0) if which == 0 else
+                         self.op("ReduceMax", y, self.ints([1]), keepdims=0) if which == 1 else
+                         self.op("Gather", y, self.ints(steps - 1), axis=1))
+                elif which < 2:
+                    y = self._scan(y, "Min" if which == 0 else "Max")
+                parts.append(y)
+                cols.append(idx)
+            x = parts[0] if len(parts) == 1 else self.op("Concat", *parts, axis=0)
+            at = np.argsort(np.concatenate(cols))
+        # x: [M·P, N], row at[member·P + predicate]. Propositional layer: literal = sign · one
+        # predicate of the member
+        prop = m.propositional
+        sign = torch.sign(prop.neg).numpy()  # [M, C, 2]
+        c = sign.shape[1]
+        ia = np.broadcast_to(prop.j.numpy(), (n_members, c)).copy()
+        ib = np.broadcast_to(prop.k.numpy(), (n_members, c)).copy()
+        ca, cb = sign[..., 0].copy(), sign[..., 1].copy()
+        if m.crisp_off > 0:  # a = where(off_a, −b, a), then b = where(off_b, −a, b)
+            off_a, off_b = (t.numpy() for t in prop.switched_off(m.crisp_off, m.crisp_and))
+            ia, ca = np.where(off_a, ib, ia), np.where(off_a, -cb, ca)
+            ib, cb = np.where(off_b, ia, ib), np.where(off_b, -ca, cb)
+        is_and = prop.reads_and(m.crisp_and).numpy()  # [M, C]
+        order = np.array(tree_order(c) if self.mode == "tree" else range(c))
+        first = np.arange(n_members)[:, None] * p  # flat index of each member's predicate 0
+        index = at[np.concatenate([(first + ia)[:, order].ravel(), (first + ib)[:, order].ravel()])]
+        signs = np.concatenate([ca[:, order].ravel(), cb[:, order].ravel()])
+        both = self.op("Transpose", self.op("Gather", x, self.ints(index), axis=0),
+                       perm=[1, 0])  # [N, 2·M·C]
+        both = self.op("Mul", both, self.const(signs[None]))
+        mc = n_members * c
+        a, b = (self.op("Reshape", self.op("Slice", both, self.ints([lo]), self.ints([lo + mc]),
+                                           self.ints([1])), self.ints([-1, n_members, c]))
+                for lo in (0, mc))  # [N, M, C] each
+        clusters = self.op("Where", self.const(is_and[:, order][None], np.bool_),
+                           self.op("Min", a, b), self.op("Max", a, b))
+        member = self._aggregate(clusters, c, 2, m.aggregate.gate[None], True)
+        member = self.op("Reshape", member, self.ints([-1, n_members]))  # [N, M]
+        score = self._aggregate(member, n_members, 1, m.ensemble.gate, False)  # [N, 1]
+        self.nodes.append(helper.make_node("Reshape", [score, self.ints([-1])], ["score"]))
+        self.nodes.append(helper.make_node("Identity", [member], ["member_scores"]))
+
+
+def crisp_scorer(model: ScoringLogicNetwork, scorer_path: Path):
+    """The crisp scorer of ``model`` as an onnx ModelProto (``signals`` → ``score`` [N],
+    ``member_scores`` [N, M]): scorer.onnx's predicates with `_CrispGraph` in place of its
+    soft logic. ``None`` where scorer.onnx was not written with the logic graph (no
+    ``x_rev``: the export fell back to torch.export of the training graph)."""
+    import onnx
+
+    proto = onnx.load(str(scorer_path))
+    graph = proto.graph
+    if not _CrispGraph.applies(model) or not any("x_rev" in n.output for n in graph.node):
+        return None
+    logic = [n for n in graph.node if n.output[0].startswith("sln/")
+             or n.output[0] in ("score", "member_scores")]
+    for n in logic:
+        graph.node.remove(n)
+    for t in [t for t in graph.initializer if t.name.startswith("sln/")]:
+        graph.initializer.remove(t)
+    dims = graph.input[0].type.tensor_type.shape.dim  # signals [N, T, S], T static
+    _CrispGraph(model, "x_rev", dims[1].dim_value, dims[0].dim_param or "N").attach(proto)
+    onnx.checker.check_model(proto, full_check=True)
+    return proto
 
 
 class _Predicates(nn.Module):
@@ -373,7 +497,7 @@ def _set_metadata(path: Path, meta: dict[str, str]) -> None:
     _save(proto, path)
 
 
-def session(path: Path, threads: int = 1):
+def session(path: Path | bytes, threads: int = 1):
     """An onnxruntime session with ``threads`` intra-op threads (`export.scorer.onnx_session`)."""
     from export.scorer import onnx_session
 

@@ -141,7 +141,7 @@ class Scorer:
         return out
 
 
-def onnx_session(path: Path, threads: int = 1):
+def onnx_session(path: Path | bytes, threads: int = 1):
     """An onnxruntime CPU session with ``threads`` intra-op threads (1 is fastest for our small
     graphs, and a planner owns its threads) and full graph optimisation."""
     import onnxruntime as ort
@@ -150,7 +150,8 @@ def onnx_session(path: Path, threads: int = 1):
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    model = path if isinstance(path, bytes) else str(path)  # a file, or a serialised model
+    return ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
 
 
 def check_signals(

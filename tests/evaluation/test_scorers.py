@@ -37,6 +37,15 @@ def test_crisp_scorer_equals_the_extracted_rules(tmp_path: Path) -> None:
             for m in range(3)])  # [M, N]
         expected = model.ensemble(torch.from_numpy(members).T[None].float(), 1.0, True)[0]
     np.testing.assert_array_equal(crisp, expected.numpy())
+    # with the type's scorer.onnx, the crisp scorer runs its predicates + the crisp logic graph
+    # in onnxruntime: the same formula up to the predicates' export parity (≤ 1e−5)
+    from export import onnx as onnx_export
+
+    onnx_export.export(model, tmp_path, {"scenario_type": "stopping", "signal_names": SIGNAL_NAMES,
+                                         "window_steps": 80, "hz": 20.0, "predicate_names": NAMES})
+    on_onnx = CrispScorer(tmp_path)
+    assert on_onnx.session is not None
+    assert np.abs(on_onnx.score(signals) - expected.numpy()).max() <= 1e-5
 
 
 def test_make_scorer_rejects_unknown_kinds(tmp_path: Path) -> None:

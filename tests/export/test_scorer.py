@@ -186,8 +186,10 @@ def test_the_deployed_graph_computes_the_trained_function(
     same function as the network, with random gates and inputs that saturate the predicates
     (the no-shift exponentials at their largest), and predicates.onnx, cut from the same
     export, gives each member's predicates [N, M, T, P]; 11 predicates give 55 clusters, an odd
-    count on several tree levels; 1 member and 2 predicates leave nothing to aggregate."""
-    from export.onnx import _export_scorer, _LogicGraph, session
+    count on several tree levels; 1 member and 2 predicates leave nothing to aggregate. The
+    crisp graph on the same predicates (`crisp_scorer`) is the network in hard mode, with
+    DESIGN's reading and with switched-off literals and the ∧ threshold."""
+    from export.onnx import _export_scorer, _LogicGraph, crisp_scorer, session
     from features.predicates import PredicateLayer
 
     pool = ["InDrivable", "SafeTTC", "Comfortable", "TrafficLightRed", "LeadClose", "EgoFast",
@@ -201,6 +203,10 @@ def test_the_deployed_graph_computes_the_trained_function(
             t.gate.copy_(3 * torch.randn(t.gate.shape, generator=gen))
         for layer in (net.propositional, net.aggregate, net.ensemble):
             layer.gate.copy_(3 * torch.randn(layer.gate.shape, generator=gen))
+        # negation weights of both signs, a third of them nearly closed (|tanh w| < 0.2)
+        net.propositional.neg.copy_(0.6 * torch.randn(net.propositional.neg.shape, generator=gen))
+        net.propositional.neg[:, 0, 0] = 0.05  # and surely one: the first pair's a, read ∨
+        net.propositional.gate[:, 0] = torch.tensor([-3.0, 3.0])
     assert _LogicGraph.applies(net)
     x = np.random.default_rng(4).uniform(-50, 50, (9, 80, len(SIGNAL_NAMES))).astype(np.float32)
     _export_scorer(net, torch.from_numpy(x[:3]), tmp_path / "scorer.onnx",
@@ -214,6 +220,17 @@ def test_the_deployed_graph_computes_the_trained_function(
     assert want_m.std() > 0.01  # the members' scores vary: a real comparison
     assert np.abs(got - want.numpy()).max() <= 1e-5
     assert np.abs(got_m - want_m.numpy()).max() <= 1e-5
+    x = np.random.default_rng(5).normal(0, 2, x.shape).astype(np.float32)  # crisp: unsaturated
+    for off, and_at in ((0.0, 0.5), (0.2, 0.6)):
+        net.crisp_off, net.crisp_and = off, and_at
+        assert off == 0 or net.propositional.switched_off(off, and_at)[0].any()
+        crisp = session(crisp_scorer(net, tmp_path / "scorer.onnx").SerializeToString())
+        got, got_m = crisp.run(["score", "member_scores"], {"signals": x})
+        with torch.no_grad():
+            want, want_m = net(torch.from_numpy(x), hard=True)
+        assert want_m.std() > 0.01
+        assert np.abs(got - want.numpy()).max() <= 1e-5
+        assert np.abs(got_m - want_m.numpy()).max() <= 1e-5
     net.hardness = 41.0  # beyond the no-shift range: the export keeps the training graph
     assert not _LogicGraph.applies(net)
 
