@@ -67,7 +67,7 @@ def main() -> None:
     plain = onnx_export.session(tmp / "plain.onnx", threads=1)
     preds = onnx_export.session(tmp / "predicates.onnx", threads=1)
     crisp_graph = onnx_export.session(
-        onnx_export.crisp_scorer(model, tmp / "scorer.onnx").SerializeToString(), threads=1)
+        onnx_export.crisp_scorer(model, 80, len(SIGNAL_NAMES)).SerializeToString(), threads=1)
     formula = rules.extract(model)  # the crisp ensemble formula
     rng = np.random.default_rng(0)
     rows = []

@@ -63,6 +63,8 @@ def main() -> None:
         raise SystemExit(f"{cfg.path('logs')}: no logs; run `dvc repro` (or `flora synth`) first")
     model_dir = _sln_dir(cfg, args.scenario_type)
     scorers = {"er": ExpertRules(), "sln": SlnScorer(model_dir)}
+    if (model_dir / "ensemble.pt").exists():  # the crisp rules (onnxruntime, hard mode)
+        scorers["crisp"] = make_scorer("crisp", model_dir)
     if (model_dir / "critic.onnx").exists():
         scorers["nc"] = make_scorer("nc", model_dir)
     steps, horizon = int(cfg.evaluation.scenario_s * cfg.etl.hz), cfg.etl.window_steps

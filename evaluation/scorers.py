@@ -98,9 +98,9 @@ class CrispScorer:
     """The ensemble's extracted rules with hard semantics: the trained network in hard mode
     (argmax of every selection gate, sign of every negation weight, exact min/max), which is
     the formula `export.rules` extracts before simplification (tests/export/test_rules.py
-    checks the two agree), each member with its own θ. Run by onnxruntime as scorer.onnx's
-    predicates with the crisp logic graph (`export.onnx.crisp_scorer`, built at load in
-    milliseconds); torch eager where the model has no such scorer.onnx."""
+    checks the two agree), each member with its own θ. Run by onnxruntime: the deployed
+    scorer's predicate graph with the crisp logic graph (`export.onnx.crisp_scorer`, built
+    at load in milliseconds); torch eager where the model's predicate layer has no graph."""
 
     def __init__(self, model_dir: Path | str, threads: int = 1) -> None:
         import torch
@@ -109,15 +109,13 @@ class CrispScorer:
         from training.train import load_checkpoint
 
         torch.set_num_threads(threads)
-        self.model, _ = load_checkpoint(Path(model_dir) / "ensemble.pt")
+        self.model, ckpt = load_checkpoint(Path(model_dir) / "ensemble.pt")
         self.session = None
-        onnx_path = Path(model_dir) / "scorer.onnx"
-        if onnx_path.exists():
-            proto = crisp_scorer(self.model, onnx_path)
-            if proto is not None:
-                from export.scorer import onnx_session
+        proto = crisp_scorer(self.model, int(ckpt["window_steps"]), len(ckpt["signals"]))
+        if proto is not None:
+            from export.scorer import onnx_session
 
-                self.session = onnx_session(proto.SerializeToString(), threads)
+            self.session = onnx_session(proto.SerializeToString(), threads)
 
     def score(self, signals: np.ndarray) -> np.ndarray:
         x = np.ascontiguousarray(signals, dtype=np.float32)

@@ -17,7 +17,6 @@ import json
 import logging
 import os
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -45,28 +44,158 @@ class _Scores(nn.Module):
 SHIFT_FREE_MAX_HARDNESS = 40.0  # e^{±h·x} for x ∈ [−1, 1]: sums of 80 terms stay < 2e19
 
 
-class _ReversedPredicates(nn.Module):
-    """signals [N, T, S] → the predicates in the deployed graph's layout [M, T', P, N]: time
-    reversed (index T − 1 is t = 0) and first, candidates last. The θ-dependent part of the
-    scorer, exported through torch.export; `_LogicGraph` writes the rest."""
+class _Nodes:
+    """ONNX nodes and folded constants written one by one (names under ``prefix/``)."""
 
-    def __init__(self, model: ScoringLogicNetwork) -> None:
+    prefix = "sln"
+
+    def __init__(self) -> None:
+        self.nodes: list = []  # onnx NodeProto
+        self.inits: list = []  # onnx TensorProto (the folded constants)
+        self._n = 0
+
+    def op(self, kind: str, *inputs: str, **attrs) -> str:
+        """Append one node; returns its output's name."""
+        from onnx import helper
+
+        self._n += 1
+        out = f"{self.prefix}/{kind}_{self._n}"
+        self.nodes.append(helper.make_node(kind, list(inputs), [out], **attrs))
+        return out
+
+    def const(self, value, dtype=np.float32) -> str:
+        """A folded constant (initializer); returns its name."""
+        from onnx import numpy_helper
+
+        self._n += 1
+        name = f"{self.prefix}/c_{self._n}"
+        self.inits.append(numpy_helper.from_array(np.asarray(value, dtype), name))
+        return name
+
+    def ints(self, values) -> str:
+        return self.const(values, np.int64)
+
+
+class _PredicateGraph(_Nodes):
+    """The predicate layer (`features.predicates.PredicateLayer`: rows a·s + c + b·θ, the
+    general predicates' min over a clause's terms and max over clauses, tanh) as ONNX
+    nodes: signals [N, T, S] → ``x_rev`` [M, T', P, N], time reversed (index T − 1 is t = 0),
+    each member's clamped θ folded into constants. The predicates lie in the layer's
+    internal order (the one-term rows, then the general ones): predicate p at index
+    ``position[p]``; the logic graphs read them through that permutation instead of a
+    gather back to the catalogue order.
+
+    * why not torch.export: importing torch.onnx and tracing the layer took ~5 s a type of
+      the export stage; these nodes take milliseconds.
+    * the training layer's layout, [S, N·T'] and then [M, rows, N·T']: every row is one
+      Gather of that small tensor, scaled there, and meets the members' constants only in
+      the Add that broadcasts it to all members, along the long N·T' axis. Broadcasting a
+      constant over a short inner axis ([M, T', rows, N]) or a 3-D transpose of the signals
+      made the graph ~10 % slower than torch.export's (measured); this one is 5–7 % faster
+      (no gather back to the catalogue order; following, stopping, turn, near_static).
+    """
+
+    prefix = "p"
+
+    def __init__(self, layer, steps: int, signals: str = "signals") -> None:
         super().__init__()
-        self.layer = model.predicates
+        self.steps = steps
+        with torch.no_grad():
+            self.output = self._build(layer, signals)
 
-    def forward(self, signals: torch.Tensor) -> torch.Tensor:
-        rows = self.layer.predicate_major(torch.flip(signals, [1]))  # [M, P, N, T'], reversed
-        return rows.permute(0, 3, 1, 2)  # [M, T', P, N]
+    @staticmethod
+    def applies(model: ScoringLogicNetwork) -> bool:
+        """The catalogue's predicate layer with one θ per member (a shared θ, or a stand-in
+        layer, goes through torch.export of the training graph instead)."""
+        from features.predicates import PredicateLayer
+
+        layer = model.predicates
+        return isinstance(layer, PredicateLayer) and layer.members == model.members
+
+    def _build(self, L, signals: str) -> str:
+        ints = self.ints
+        theta = L.theta  # [M, Θ], clamped to its ranges
+        theta = torch.cat([theta, theta.new_ones(theta.shape[0], 1)], 1)  # + the constant-1 slot
+        m = theta.shape[0]
+        steps = self.steps
+        s = self.op("Slice", signals, ints([-1]), ints([-(2**63)]), ints([1]), ints([-1]))
+        s = self.op("Reshape", s, ints([-1, len(L.signal_names)]))
+        s = self.op("Transpose", s, perm=[1, 0])  # [S, N·T'], time reversed
+        if len(L.abs_channels):  # rows S…: |channel| where a term reads |s|
+            s = self.op("Concat", s, self.op("Abs", self.op(
+                "Gather", s, ints(L.abs_channels.numpy()), axis=0)), axis=0)
+
+        def rows(prefix: str, sel: slice = slice(None)) -> str:  # a·s + (c + b·θ): [M, R, N·T']
+            x, a = getattr(L, f"{prefix}_x")[sel], getattr(L, f"{prefix}_a")[sel, 0]
+            th = theta.index_select(1, getattr(L, f"{prefix}_theta")[sel])  # [M, R]
+            cm = getattr(L, f"{prefix}_c")[sel, 0] + getattr(L, f"{prefix}_b")[sel, 0] * th
+            v = self.op("Mul", self.op("Gather", s, ints(x.numpy()), axis=0),
+                        self.const(a.numpy().reshape(-1, 1)))  # [R, N·T']
+            return self.op("Add", v, self.const(cm.numpy().reshape(m, -1, 1)))
+
+        def reduce(what: str, x: str, kind: str) -> str:  # `PredicateLayer._reduce`, axis 1
+            single, width = getattr(L, f"{what}_single"), getattr(L, f"_{what}_width")
+            parts = [self.op("Gather", x, ints(single.numpy()), axis=1)] if len(single) else []
+            if width:
+                multi = getattr(L, f"{what}_multi").numpy()
+                y = self.op("Reshape", self.op("Gather", x, ints(multi), axis=1),
+                            ints([0, len(multi) // width, width, -1]))
+                parts.append(self.op(kind, y, ints([2]), keepdims=0))
+            return parts[0] if len(parts) == 1 else self.op("Concat", *parts, axis=1)
+
+        n_bulk = len(L.bulk_x)
+        out = [rows("bulk")] if n_bulk else []
+        self.position = np.arange(L.num_predicates)
+        if L.has_general:
+            n_gen, n_extra = len(L.gen_x), L.n_extra
+            terms = [rows("gen", slice(0, n_gen - n_extra))] if n_gen > n_extra else []
+            if n_extra:  # + b2·θ·s2 + e·max(σ·q, 0)²/θ
+                th = theta.index_select(1, L.extra_theta)  # [M, E]
+                b2 = (L.extra_b2[:, 0] * th).numpy().reshape(m, -1, 1)
+                y = self.op("Mul", self.op("Gather", s, ints(L.extra_y.numpy()), axis=0),
+                            self.const(b2))  # [M, E, N·T']
+                q = self.op("Relu", self.op("Mul", self.op(
+                    "Gather", s, ints(L.extra_q.numpy()), axis=0),
+                    self.const(L.extra_sq.numpy().reshape(-1, 1))))  # [E, N·T']
+                qq = self.op("Mul", self.op("Mul", q, self.const(
+                    L.extra_e.numpy().reshape(-1, 1))), q)  # e·q·q
+                div = theta.index_select(1, L.extra_div).numpy().reshape(m, -1, 1)
+                extra = self.op("Add", y, self.op("Div", qq, self.const(div)))
+                terms.append(self.op("Add", rows("gen", slice(n_gen - n_extra, n_gen)), extra))
+            terms = terms[0] if len(terms) == 1 else self.op("Concat", *terms, axis=1)
+            out.append(reduce("pred", reduce("clause", terms, "ReduceMin"), "ReduceMax"))
+            self.position = L.final_order.numpy()
+        x = out[0] if len(out) == 1 else self.op("Concat", *out, axis=1)
+        x = self.op("Reshape", self.op("Tanh", x), ints([0, 0, -1, steps]))  # [M, P, N, T']
+        return self.op("Transpose", x, perm=[0, 3, 1, 2])  # [M, T', P, N], internal order
+
+    def model(self, steps: int, n_signals: int, members: int, batch: str = "N"):
+        """A ModelProto: input ``signals`` [N, T, S], output ``x_rev`` [M, T', P, N]."""
+        from onnx import TensorProto, helper
+
+        p = len(self.position)
+        self.nodes.append(helper.make_node("Identity", [self.output], ["x_rev"]))
+        graph = helper.make_graph(
+            self.nodes, "flora_scorer",
+            [helper.make_tensor_value_info("signals", TensorProto.FLOAT,
+                                           [batch, steps, n_signals])],
+            [helper.make_tensor_value_info("x_rev", TensorProto.FLOAT,
+                                           [members, steps, p, batch])],
+            self.inits)
+        proto = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                                  producer_name="flora-pipeline")
+        proto.ir_version = 10  # what onnxruntime ≥ 1.17 reads (torch.export writes the same)
+        return proto
 
 
-class _LogicGraph:
+class _LogicGraph(_Nodes):
     """The formula part of the deployed scorer, written as ONNX nodes: predicates
     [M, T', P, N] → ``score`` [N], ``member_scores`` [N, M]. The same function as
     ``model(signals)`` (the export's parity check holds it to 1e−5), written node by node:
 
     * why not torch.export: tracing the ~700-node member loop took ~20 s a type (9 types:
-      ~3 of the default repro's minutes); these nodes take milliseconds, and the scorer's
-      export (torch.export of the predicates only) 3.5–5 s (following, measured).
+      ~3 of the default repro's minutes); these nodes take milliseconds (with
+      `_PredicateGraph`, the whole scorer is written in 0.01–0.02 s; following, measured).
     * constants folded at export: softmaxed gates, tanh of the negation weights, w∧ − w∨.
     * time reversed and first: a reverse cumulative sum is a plain CumSum along axis 1,
       which onnxruntime runs 3× faster than a triangular MatMul (0.35 vs 1.1 ms for
@@ -86,38 +215,21 @@ class _LogicGraph:
       range, and e^{−h·x} = 1 / e^{h·x}.
     """
 
-    def __init__(self, model: ScoringLogicNetwork, x: str, steps: int, batch_dim: str) -> None:
-        self.nodes: list = []  # onnx NodeProto
-        self.inits: list = []  # onnx TensorProto (the folded constants)
+    def __init__(self, model: ScoringLogicNetwork, x: str, steps: int, batch_dim: str,
+                 position: np.ndarray | None = None) -> None:
+        """``x`` [M, T', P, N] holds predicate p at index ``position[p]`` of its P axis (the
+        predicate graph's internal order; default: the catalogue order)."""
+        super().__init__()
         self.steps, self.batch_dim, self.members = steps, batch_dim, model.members
-        self._n = 0
+        p = model.predicates.num_predicates
+        self.position = np.arange(p) if position is None else np.asarray(position)
+        self.stored = np.argsort(self.position)  # the predicate at each stored index
         with torch.no_grad():
             self._build(model, x)
 
     @staticmethod
     def applies(model: ScoringLogicNetwork) -> bool:
-        return (
-            hasattr(model.predicates, "predicate_major")
-            and 0 < model.hardness <= SHIFT_FREE_MAX_HARDNESS
-        )
-
-    def op(self, kind: str, *inputs: str, **attrs) -> str:
-        """Append one node; returns its output's name."""
-        from onnx import helper
-
-        self._n += 1
-        out = f"sln/{kind}_{self._n}"
-        self.nodes.append(helper.make_node(kind, list(inputs), [out], **attrs))
-        return out
-
-    def const(self, value, dtype=np.float32) -> str:
-        """A folded constant (initializer); returns its name."""
-        from onnx import numpy_helper
-
-        self._n += 1
-        name = f"sln/c_{self._n}"
-        self.inits.append(numpy_helper.from_array(np.asarray(value, dtype), name))
-        return name
+        return _PredicateGraph.applies(model) and 0 < model.hardness <= SHIFT_FREE_MAX_HARDNESS
 
     def _gated(self, a: str, b: str, logits: torch.Tensor, neg_h: str, shape: tuple) -> str:
         """`training.sln._gated`: b + (a − b)·u, u = σ(−h·(a − b))·(w∧ − w∨) + w∨."""
@@ -166,9 +278,6 @@ class _LogicGraph:
             n -= pairs
         return x
 
-    def ints(self, values) -> str:
-        return self.const(values, np.int64)
-
     def _time_sum(self, a: str) -> str:
         """[1, T', P, N] → [1, P, N]: the sum over time as one GEMV with a row of ones."""
         flat = self.op("Reshape", a, self.ints([self.steps, -1]))  # [T', P·N]
@@ -193,7 +302,7 @@ class _LogicGraph:
         out = []
         for k, x in enumerate(blocks):
             for layer in m.temporal:
-                g = layer.gate[k].softmax(-1).detach().numpy()  # [P, 3]: G, F, identity
+                g = layer.gate[k].softmax(-1).numpy()[self.stored]  # [P, 3]: G, F, identity
                 up = self.op("Exp", self.op("Mul", x, h))  # weights of F; 1 / up those of G
                 down = self.op("Reciprocal", up)
                 if layer.last:  # t = 0: reductions over all steps → [1, P, N]
@@ -228,7 +337,7 @@ class _LogicGraph:
         order = torch.tensor(tree_order(c) if self.mode == "tree" else range(c))
         pairs = torch.cat([prop.j[order], prop.k[order]])  # the clusters in tree order
         neg = neg[:, order.numpy()]
-        both = self.op("Gather", x, self.ints(pairs.numpy()), axis=1)
+        both = self.op("Gather", x, self.ints(self.position[pairs.numpy()]), axis=1)
         both = self.op("Transpose", both, perm=[0, 2, 1])  # [M, N, 2C]: a, then b
         both = self.op("Mul", both, self.const(neg.transpose(0, 2, 1).reshape(n_members, 1, 2 * c)))
         a, b = self.op("Slice", both, self.ints([0]), self.ints([c]), self.ints([2])), \
@@ -275,7 +384,7 @@ class _CrispGraph(_LogicGraph):
 
     @staticmethod
     def applies(model: ScoringLogicNetwork) -> bool:
-        return hasattr(model.predicates, "predicate_major")
+        return _PredicateGraph.applies(model)
 
     def _pair(self, a: str, b: str, logits: torch.Tensor) -> str:
         """`training.sln._gated` in hard mode: ∧ (min) where the ∧ logit is ≥ the ∨ one."""
@@ -302,7 +411,7 @@ class _CrispGraph(_LogicGraph):
         n_members, p, steps = m.members, m.predicates.num_predicates, self.steps
         x = self.op("Transpose", x_all, perm=[0, 2, 1, 3])  # [M, P, T', N]
         x = self.op("Reshape", x, self.ints([n_members * p, steps, -1]))  # [M·P, T', N]
-        at = np.arange(n_members * p)  # row of x that holds member·P + predicate
+        at = (np.arange(n_members)[:, None] * p + self.position).ravel()  # row of member·P + p
         for layer in m.temporal:
             pick = layer.gate.argmax(-1).reshape(-1).numpy()  # [M·P]: 0 G, 1 F, 2 identity
             parts, cols = [], []
@@ -356,25 +465,19 @@ class _CrispGraph(_LogicGraph):
         self.nodes.append(helper.make_node("Identity", [member], ["member_scores"]))
 
 
-def crisp_scorer(model: ScoringLogicNetwork, scorer_path: Path):
-    """The crisp scorer of ``model`` as an onnx ModelProto (``signals`` → ``score`` [N],
-    ``member_scores`` [N, M]): scorer.onnx's predicates with `_CrispGraph` in place of its
-    soft logic. ``None`` where scorer.onnx was not written with the logic graph (no
-    ``x_rev``: the export fell back to torch.export of the training graph)."""
+def crisp_scorer(model: ScoringLogicNetwork, steps: int, n_signals: int):
+    """The crisp scorer of ``model`` as an onnx ModelProto (``signals`` [N, ``steps``,
+    ``n_signals``] → ``score`` [N], ``member_scores`` [N, M]): the deployed scorer's
+    predicate graph with `_CrispGraph` for the logic, built in memory (milliseconds);
+    ``None`` where the model's predicate layer has no such graph."""
     import onnx
 
-    proto = onnx.load(str(scorer_path))
-    graph = proto.graph
-    if not _CrispGraph.applies(model) or not any("x_rev" in n.output for n in graph.node):
+    if not _CrispGraph.applies(model):
         return None
-    logic = [n for n in graph.node if n.output[0].startswith("sln/")
-             or n.output[0] in ("score", "member_scores")]
-    for n in logic:
-        graph.node.remove(n)
-    for t in [t for t in graph.initializer if t.name.startswith("sln/")]:
-        graph.initializer.remove(t)
-    dims = graph.input[0].type.tensor_type.shape.dim  # signals [N, T, S], T static
-    _CrispGraph(model, "x_rev", dims[1].dim_value, dims[0].dim_param or "N").attach(proto)
+    example = torch.zeros(1, steps, n_signals)
+    proto, position = _predicates_proto(model, example)
+    batch = proto.graph.input[0].type.tensor_type.shape.dim[0].dim_param or "N"
+    _CrispGraph(model, "x_rev", steps, batch, position).attach(proto)
     onnx.checker.check_model(proto, full_check=True)
     return proto
 
@@ -400,14 +503,8 @@ def tree_order(n: int) -> list[int]:
     return [2 * i for i in nxt] + [2 * i + 1 for i in nxt] + ([n - 1] if n % 2 else [])
 
 
-def _export(
-    module: nn.Module,
-    example: torch.Tensor,
-    path: Path,
-    outputs: list[str],
-    extend: Callable | None = None,
-) -> None:
-    """torch.export → ONNX at ``path`` (atomic); ``extend(proto)`` may append nodes first."""
+def _export(module: nn.Module, example: torch.Tensor, path: Path, outputs: list[str]) -> None:
+    """torch.export → ONNX at ``path`` (atomic)."""
     module.eval()
     n = torch.export.Dim("N", min=1, max=100_000)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -424,12 +521,6 @@ def _export(
             verbose=False,
         )
         program.save(str(tmp))
-    if extend is not None:
-        import onnx
-
-        proto = onnx.load(str(tmp))
-        extend(proto)
-        onnx.save(proto, str(tmp))
     os.replace(tmp, path)
 
 
@@ -445,40 +536,45 @@ def _save(proto, path: Path) -> None:
 def _export_scorer(
     model: ScoringLogicNetwork, example: torch.Tensor, path: Path, predicates_path: Path
 ) -> None:
-    """scorer.onnx and predicates.onnx: torch.export for the predicates (θ inside), then
-    `_LogicGraph` for the rest of the scorer, and one reverse + transpose for predicates.onnx
-    (one torch.export a type, not two: each builds torchlib's registry and traces anew,
-    ~3–5 s). Where the logic graph does not apply, both through torch.export."""
+    """scorer.onnx and predicates.onnx: `_PredicateGraph` (θ inside) then `_LogicGraph` for
+    the rest of the scorer, and a gather + reverse + transpose of the same predicates for
+    predicates.onnx; no torch.export. Where the graphs do not apply, both through
+    torch.export of the training graph."""
     if not _LogicGraph.applies(model):
         _export(_Scores(model), example, path, ["score", "member_scores"])
         _export(_Predicates(model), example, predicates_path, ["predicates"])
         return
-
-    def extend(proto) -> None:
-        import onnx
-
-        batch = proto.graph.input[0].type.tensor_type.shape.dim[0].dim_param or "N"
-        preds = onnx.ModelProto()
-        preds.CopyFrom(proto)
-        _natural_predicates(preds, "x_rev", batch, model.members)
-        _save(preds, predicates_path)
-        _LogicGraph(model, "x_rev", example.shape[1], batch).attach(proto)
-
-    _export(_ReversedPredicates(model), example, path, ["x_rev"], extend)
+    proto, position = _predicates_proto(model, example)
+    batch = proto.graph.input[0].type.tensor_type.shape.dim[0].dim_param or "N"
+    preds = type(proto)()
+    preds.CopyFrom(proto)
+    _natural_predicates(preds, "x_rev", batch, model.members, position)
+    _save(preds, predicates_path)
+    _LogicGraph(model, "x_rev", example.shape[1], batch, position).attach(proto)
+    _save(proto, path)
 
 
-def _natural_predicates(proto, x_rev: str, batch: str, members: int) -> None:
-    """Turn the graph whose output is ``x_rev`` [M, T', P, N] (`_ReversedPredicates`) into
-    predicates.onnx: output ``predicates`` [N, M, T, P], time in its natural order."""
+def _predicates_proto(model: ScoringLogicNetwork, example: torch.Tensor):
+    """(ModelProto signals → ``x_rev`` [M, T', P, N], ``position`` of each predicate on P)."""
+    g = _PredicateGraph(model.predicates, example.shape[1])
+    return g.model(example.shape[1], example.shape[2], model.members), g.position
+
+
+def _natural_predicates(proto, x_rev: str, batch: str, members: int,
+                        position: np.ndarray) -> None:
+    """Turn the graph whose output is ``x_rev`` [M, T', P, N] (predicate p at ``position[p]``)
+    into predicates.onnx: output ``predicates`` [N, M, T, P], time and predicates in their
+    natural order."""
     from onnx import TensorProto, helper, numpy_helper
 
     g = proto.graph
     for name, value in (("pred/start", [-1]), ("pred/end", [-(2**63)]), ("pred/axis", [1]),
-                        ("pred/step", [-1])):
+                        ("pred/step", [-1]), ("pred/position", position)):
         g.initializer.append(numpy_helper.from_array(np.array(value, np.int64), name))
     g.node.extend([
-        helper.make_node("Slice", [x_rev, "pred/start", "pred/end", "pred/axis", "pred/step"],
-                         ["pred/forward"]),  # time reversed back: [M, T, P, N]
+        helper.make_node("Gather", [x_rev, "pred/position"], ["pred/natural"], axis=2),
+        helper.make_node("Slice", ["pred/natural", "pred/start", "pred/end", "pred/axis",
+                                   "pred/step"], ["pred/forward"]),  # time back: [M, T, P, N]
         helper.make_node("Transpose", ["pred/forward"], ["predicates"], perm=[3, 0, 1, 2]),
     ])
     del g.output[:]

@@ -224,7 +224,7 @@ def test_the_deployed_graph_computes_the_trained_function(
     for off, and_at in ((0.0, 0.5), (0.2, 0.6)):
         net.crisp_off, net.crisp_and = off, and_at
         assert off == 0 or net.propositional.switched_off(off, and_at)[0].any()
-        crisp = session(crisp_scorer(net, tmp_path / "scorer.onnx").SerializeToString())
+        crisp = session(crisp_scorer(net, 80, len(SIGNAL_NAMES)).SerializeToString())
         got, got_m = crisp.run(["score", "member_scores"], {"signals": x})
         with torch.no_grad():
             want, want_m = net(torch.from_numpy(x), hard=True)
@@ -250,3 +250,28 @@ def test_tree_order_pairs_contiguous_halves_like_the_neighbour_tree(n: int) -> N
         neighbour = [neighbour[2 * i] | neighbour[2 * i + 1] for i in range(p)] + neighbour[2 * p:]
         halves = [halves[q] | halves[p + q] for q in range(p)] + halves[2 * p:]
         assert halves == [neighbour[i] for i in tree_order(len(neighbour))]
+
+
+def test_the_predicate_graph_computes_every_catalogue_predicate(tmp_path: Path) -> None:
+    """`export.onnx._PredicateGraph` (the predicate layer written as ONNX nodes, θ of each
+    member folded in, predicates in the layer's internal order) gives every one of the 83
+    catalogue predicates — one-term rows, |s| terms, multi-clause ones, θ·signal and
+    braking-distance terms — as the layer does, and the scorer on top of it the network's
+    scores."""
+    from export.onnx import _export_scorer, session
+    from features.predicates import NAMES
+
+    layer = PredicateLayer(list(NAMES), SIGNAL_NAMES, members=2, jitter=0.1)
+    net = ScoringLogicNetwork(layer, members=2, hardness=20.0, seed=2).eval()
+    assert layer.has_general and layer.n_extra and len(layer.abs_channels)
+    x = np.random.default_rng(6).normal(0, 4, (5, 80, len(SIGNAL_NAMES))).astype(np.float32)
+    _export_scorer(net, torch.from_numpy(x[:3]), tmp_path / "scorer.onnx",
+                   tmp_path / "predicates.onnx")
+    with torch.no_grad():
+        want_p = layer(torch.from_numpy(x)).permute(1, 0, 2, 3).numpy()  # [N, M, T, P]
+        want = net(torch.from_numpy(x))[0].numpy()
+    got_p = session(tmp_path / "predicates.onnx").run(["predicates"], {"signals": x})[0]
+    assert want_p.std() > 0.1  # the predicates vary: a real comparison
+    assert np.abs(got_p - want_p).max() <= 1e-5
+    got = session(tmp_path / "scorer.onnx").run(["score"], {"signals": x})[0]
+    assert np.abs(got - want).max() <= 1e-5
