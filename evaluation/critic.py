@@ -159,6 +159,46 @@ def build_network(
     return CriticNetwork()
 
 
+def critic_proto(model: torch.nn.Module, steps: int, num_signals: int):
+    """The critic network (`build_network`) as an onnx ModelProto, written node by node with
+    its weights as constants: ``signals`` [N, T, S] → ``score`` [N]. The same ops as torch's
+    forward (Conv with the layers' stride and padding, Gemm for the linear layers); no
+    torch.export, whose torch.onnx import and trace took 3.4–5.8 s a type (measured)."""
+    import torch
+    from onnx import TensorProto, helper
+
+    from export.onnx import OPSET, _Nodes
+
+    g = _Nodes()
+    g.prefix = "nc"
+    c = lambda t: g.const(t.detach().cpu().numpy())  # noqa: E731
+    with torch.no_grad():
+        z = g.op("Div", g.op("Sub", "signals", c(model.mean)), c(model.std))
+        z = g.op("Clip", z, g.const(-CLIP), g.const(CLIP))
+        h = g.op("Transpose", z, perm=[0, 2, 1])  # [N, S, T]
+        for conv in (model.encoder[0], model.encoder[2]):
+            h = g.op("Relu", g.op("Conv", h, c(conv.weight), c(conv.bias),
+                                  kernel_shape=list(conv.kernel_size),
+                                  strides=list(conv.stride),
+                                  pads=[conv.padding[0], conv.padding[0]]))  # [N, H, T/4]
+        axes = g.ints([2])
+        h = g.op("Concat", g.op("ReduceMean", h, axes, keepdims=0),
+                 g.op("ReduceMax", h, axes, keepdims=0), axis=1)  # [N, 2H]
+        first, last = model.head[0], model.head[2]
+        h = g.op("Relu", g.op("Gemm", h, c(first.weight), c(first.bias), transB=1))
+        h = g.op("Gemm", h, c(last.weight), c(last.bias), transB=1)  # [N, 1]
+        logit = g.op("Reshape", h, g.ints([-1]))
+    g.nodes.append(helper.make_node("Tanh", [g.op("Div", logit, g.const(2.0))], ["score"]))
+    graph = helper.make_graph(
+        g.nodes, "flora_critic",
+        [helper.make_tensor_value_info("signals", TensorProto.FLOAT, ["N", steps, num_signals])],
+        [helper.make_tensor_value_info("score", TensorProto.FLOAT, ["N"])], g.inits)
+    proto = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                              producer_name="flora-pipeline")
+    proto.ir_version = 10
+    return proto
+
+
 def channel_stats(*windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-channel mean and std [S] over all windows and steps (std < 1e−6 → 1)."""
     x = np.concatenate([w.reshape(-1, w.shape[-1]) for w in windows]).astype(np.float64)
@@ -279,8 +319,7 @@ def export(
     caps = caps[: len(names)]
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.onnx")
     try:
-        example = torch.from_numpy(onnx_export.random_windows(3, steps, caps, seed))
-        onnx_export._export(model, example, tmp, ["score"])
+        onnx_export._save(critic_proto(model, steps, len(names)), tmp)
         onnx_export._set_metadata(
             tmp,
             {

@@ -656,7 +656,7 @@ def export(
     _set_metadata(preds, props)
     checks = [random_windows(n, steps, caps, seed + n) for n in (1, 37, 256)]
     if real is not None and len(real):
-        checks.append(np.ascontiguousarray(real[:256], dtype=np.float32))
+        checks.append(np.array(real[:256], dtype=np.float32))  # a writable copy (torch reads it)
     diff = parity(model, scorer, checks)
     sess = session(preds)
     with torch.no_grad():
