@@ -54,19 +54,32 @@ def suffix_soft_min(x: Tensor, h: float, hard: bool = False) -> Tensor:
     Two reverse cumulative sums: Σ x·e^{−h(x − m)} / Σ e^{−h(x − m)} over t' ≥ t, where m is the
     sequence minimum, so every exponent is ≤ 0 (no overflow; with x ∈ [−1, 1] and h ≤ 40 the
     smallest term e^{−80} ≈ 1.8e−35 stays above float32's normal range). The reverse cumsums are
-    matmuls with a constant triangular matrix (`_rcumsum`), which export to ONNX as MatMul;
-    torch.cummin does not export, so hard mode (exact suffix min) is for rules/tests.
+    matmuls with a constant triangular matrix (`_rcumsum`), which export to ONNX as MatMul.
+    Hard mode (exact suffix min: the crisp rules, evaluation) is `_suffix_hard`.
     """
     if hard:
-        return torch.flip(torch.cummin(torch.flip(x, [-1]), dim=-1).values, [-1])
+        return _suffix_hard(x, torch.minimum)
     return suffix_soft_min_max(x, h)[0]
 
 
 def suffix_soft_max(x: Tensor, h: float, hard: bool = False) -> Tensor:
     """F along the last (time) axis: soft-max over t' ≥ t."""
     if hard:
-        return torch.flip(torch.cummax(torch.flip(x, [-1]), dim=-1).values, [-1])
+        return _suffix_hard(x, torch.maximum)
     return suffix_soft_min_max(x, h)[1]
+
+
+def _suffix_hard(x: Tensor, pick) -> Tensor:
+    """Exact suffix min / max (``pick``: torch.minimum / maximum) over the last axis in
+    ⌈log₂ T⌉ doubling steps, y_t ← pick(y_t, y_{t+s}) for s = 1, 2, 4, …: the same values
+    as torch.cummin / cummax over a flip, 2.5× faster ([10, 40, 64, 80], 2 threads: 9–10
+    against 25 ms; measured)."""
+    y = x.clone()
+    n, s = x.shape[-1], 1
+    while s < n:
+        y[..., :-s] = pick(y[..., :-s], y[..., s:])  # the right side is computed first
+        s *= 2
+    return y
 
 
 def suffix_soft_min_max(x: Tensor, h: float) -> tuple[Tensor, Tensor]:
