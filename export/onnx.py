@@ -387,10 +387,11 @@ class _CrispGraph(_LogicGraph):
         return _PredicateGraph.applies(model)
 
     def _pair(self, a: str, b: str, logits: torch.Tensor) -> str:
-        """`training.sln._gated` in hard mode: ∧ (min) where the ∧ logit is ≥ the ∨ one."""
-        mask = (logits[..., 0] >= logits[..., 1]).numpy()
-        return self.op("Where", self.const(mask, np.bool_), self.op("Min", a, b),
-                       self.op("Max", a, b))
+        """`training.sln._gated` in hard mode: ∧ (min) where the ∧ logit is ≥ the ∨ one, else
+        ∨ (max), as s·min(s·a, s·b) with s = ±1: exact, and onnxruntime's Where with a
+        broadcast condition ran 15× slower than a Min of the same shape (measured)."""
+        s = self.const(_and_sign(logits))
+        return self.op("Mul", self.op("Min", self.op("Mul", a, s), self.op("Mul", b, s)), s)
 
     def _scan(self, y: str, kind: str) -> str:
         """Prefix min / max along axis 1 of [k, T', N] (the suffix G / F in natural time)."""
@@ -444,11 +445,12 @@ class _CrispGraph(_LogicGraph):
             off_a, off_b = (t.numpy() for t in prop.switched_off(m.crisp_off, m.crisp_and))
             ia, ca = np.where(off_a, ib, ia), np.where(off_a, -cb, ca)
             ib, cb = np.where(off_b, ia, ib), np.where(off_b, -ca, cb)
-        is_and = prop.reads_and(m.crisp_and).numpy()  # [M, C]
+        # ∧ pairs: min(a, b); ∨ pairs: max = −min(−a, −b), the −1 folded into the literal signs
+        s_pair = np.where(prop.reads_and(m.crisp_and).numpy(), 1.0, -1.0)  # [M, C]
         order = np.array(tree_order(c) if self.mode == "tree" else range(c))
         first = np.arange(n_members)[:, None] * p  # flat index of each member's predicate 0
         index = at[np.concatenate([(first + ia)[:, order].ravel(), (first + ib)[:, order].ravel()])]
-        signs = np.concatenate([ca[:, order].ravel(), cb[:, order].ravel()])
+        signs = np.concatenate([(s_pair * ca)[:, order].ravel(), (s_pair * cb)[:, order].ravel()])
         both = self.op("Transpose", self.op("Gather", x, self.ints(index), axis=0),
                        perm=[1, 0])  # [N, 2·M·C]
         both = self.op("Mul", both, self.const(signs[None]))
@@ -456,13 +458,17 @@ class _CrispGraph(_LogicGraph):
         a, b = (self.op("Reshape", self.op("Slice", both, self.ints([lo]), self.ints([lo + mc]),
                                            self.ints([1])), self.ints([-1, n_members, c]))
                 for lo in (0, mc))  # [N, M, C] each
-        clusters = self.op("Where", self.const(is_and[:, order][None], np.bool_),
-                           self.op("Min", a, b), self.op("Max", a, b))
+        clusters = self.op("Mul", self.op("Min", a, b), self.const(s_pair[:, order][None]))
         member = self._aggregate(clusters, c, 2, m.aggregate.gate[None], True)
         member = self.op("Reshape", member, self.ints([-1, n_members]))  # [N, M]
         score = self._aggregate(member, n_members, 1, m.ensemble.gate, False)  # [N, 1]
         self.nodes.append(helper.make_node("Reshape", [score, self.ints([-1])], ["score"]))
         self.nodes.append(helper.make_node("Identity", [member], ["member_scores"]))
+
+
+def _and_sign(logits: torch.Tensor) -> np.ndarray:
+    """+1 where a gate's ∧ logit is ≥ its ∨ logit (the hard ∧), else −1: [...] of [..., 2]."""
+    return np.where((logits[..., 0] >= logits[..., 1]).numpy(), 1.0, -1.0).astype(np.float32)
 
 
 def crisp_scorer(model: ScoringLogicNetwork, steps: int, n_signals: int):
