@@ -77,6 +77,7 @@ stages:
       deps:
         - models/${item}/ensemble.pt
         - data/predicates
+        - export/graph.py
         - export/onnx.py
         - export/rules.py
         - export/rules.schema.json
@@ -97,7 +98,7 @@ stages:
         - data/predicates
         - data/negatives
         - evaluation/critic.py
-        - export/onnx.py
+        - export/graph.py
       params:
         - critic
       outs:
@@ -117,7 +118,10 @@ stages:
       - evaluation/metrics.py
       - evaluation/scorers.py
       - evaluation/stage.py
+      - evaluation/critic.py
       - export/scorer.py
+      - export/graph.py
+      - export/onnx.py
       - features/signals.py
       - features/geometry.py
     params:

@@ -167,9 +167,9 @@ def critic_proto(model: torch.nn.Module, steps: int, num_signals: int):
     import torch
     from onnx import TensorProto, helper
 
-    from export.onnx import OPSET, _Nodes
+    from export.graph import Nodes
 
-    g = _Nodes()
+    g = Nodes()
     g.prefix = "nc"
     c = lambda t: g.const(t.detach().cpu().numpy())  # noqa: E731
     with torch.no_grad():
@@ -189,14 +189,10 @@ def critic_proto(model: torch.nn.Module, steps: int, num_signals: int):
         h = g.op("Gemm", h, c(last.weight), c(last.bias), transB=1)  # [N, 1]
         logit = g.op("Reshape", h, g.ints([-1]))
     g.nodes.append(helper.make_node("Tanh", [g.op("Div", logit, g.const(2.0))], ["score"]))
-    graph = helper.make_graph(
-        g.nodes, "flora_critic",
+    return g.model(
+        "flora_critic",
         [helper.make_tensor_value_info("signals", TensorProto.FLOAT, ["N", steps, num_signals])],
-        [helper.make_tensor_value_info("score", TensorProto.FLOAT, ["N"])], g.inits)
-    proto = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
-                              producer_name="flora-pipeline")
-    proto.ir_version = 10
-    return proto
+        [helper.make_tensor_value_info("score", TensorProto.FLOAT, ["N"])])
 
 
 def channel_stats(*windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -309,7 +305,7 @@ def export(
     """
     import torch
 
-    from export import onnx as onnx_export
+    from export import graph
     from features.catalogue import SIGNALS
 
     path = Path(path)
@@ -319,24 +315,24 @@ def export(
     caps = caps[: len(names)]
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.onnx")
     try:
-        onnx_export._save(critic_proto(model, steps, len(names)), tmp)
-        onnx_export._set_metadata(
+        graph.save(critic_proto(model, steps, len(names)), tmp)
+        graph.set_metadata(
             tmp,
             {
                 "scenario_type": str(meta["scenario_type"]),
                 "signal_names": json.dumps(names),
                 "window_steps": str(steps),
                 "hz": str(meta["hz"]),
-                "schema_version": str(onnx_export.SCHEMA_VERSION),
+                "schema_version": str(graph.SCHEMA_VERSION),
                 "training_run_id": str(meta.get("training_run_id") or ""),
                 "model": MODEL_NAME,
                 "score_definition": SCORE_DEFINITION,
             },
         )
-        checks = [onnx_export.random_windows(n, steps, caps, seed + n) for n in (1, 7, 256)]
+        checks = [graph.random_windows(n, steps, caps, seed + n) for n in (1, 7, 256)]
         if real is not None and len(real):
             checks.append(np.ascontiguousarray(real, dtype=np.float32))
-        sess = onnx_export.session(tmp)
+        sess = graph.session(tmp)
         diff = 0.0
         with torch.no_grad():
             for xs in checks:
@@ -346,15 +342,15 @@ def export(
                 )
         report = {
             "max_abs_diff": diff,
-            "tolerance": onnx_export.PARITY_TOL,
+            "tolerance": graph.PARITY_TOL,
             "checked_windows": int(sum(len(xs) for xs in checks)),
             "real_windows": int(0 if real is None else len(real)),
-            "opset": onnx_export.OPSET,
+            "opset": graph.OPSET,
         }
-        if diff > onnx_export.PARITY_TOL:
+        if diff > graph.PARITY_TOL:
             raise RuntimeError(
                 f"{path}: onnxruntime differs from torch by {diff:.2e} "
-                f"(tolerance {onnx_export.PARITY_TOL:g})"
+                f"(tolerance {graph.PARITY_TOL:g})"
             )
         os.replace(tmp, path)
     finally:

@@ -23,13 +23,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from export.graph import OPSET, PARITY_TOL, SCHEMA_VERSION, random_windows, session
+from export.graph import Nodes as _Nodes
+from export.graph import save as _save
+from export.graph import set_metadata as _set_metadata
 from training.sln import ScoringLogicNetwork
 
 logger = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 1
-OPSET = 18
-PARITY_TOL = 1e-5
 
 
 class _Scores(nn.Module):
@@ -42,38 +43,6 @@ class _Scores(nn.Module):
 
 
 SHIFT_FREE_MAX_HARDNESS = 40.0  # e^{±h·x} for x ∈ [−1, 1]: sums of 80 terms stay < 2e19
-
-
-class _Nodes:
-    """ONNX nodes and folded constants written one by one (names under ``prefix/``)."""
-
-    prefix = "sln"
-
-    def __init__(self) -> None:
-        self.nodes: list = []  # onnx NodeProto
-        self.inits: list = []  # onnx TensorProto (the folded constants)
-        self._n = 0
-
-    def op(self, kind: str, *inputs: str, **attrs) -> str:
-        """Append one node; returns its output's name."""
-        from onnx import helper
-
-        self._n += 1
-        out = f"{self.prefix}/{kind}_{self._n}"
-        self.nodes.append(helper.make_node(kind, list(inputs), [out], **attrs))
-        return out
-
-    def const(self, value, dtype=np.float32) -> str:
-        """A folded constant (initializer); returns its name."""
-        from onnx import numpy_helper
-
-        self._n += 1
-        name = f"{self.prefix}/c_{self._n}"
-        self.inits.append(numpy_helper.from_array(np.asarray(value, dtype), name))
-        return name
-
-    def ints(self, values) -> str:
-        return self.const(values, np.int64)
 
 
 class _PredicateGraph(_Nodes):
@@ -173,19 +142,13 @@ class _PredicateGraph(_Nodes):
         """A ModelProto: input ``signals`` [N, T, S], output ``x_rev`` [M, T', P, N]."""
         from onnx import TensorProto, helper
 
-        p = len(self.position)
         self.nodes.append(helper.make_node("Identity", [self.output], ["x_rev"]))
-        graph = helper.make_graph(
-            self.nodes, "flora_scorer",
+        return super().model(
+            "flora_scorer",
             [helper.make_tensor_value_info("signals", TensorProto.FLOAT,
                                            [batch, steps, n_signals])],
             [helper.make_tensor_value_info("x_rev", TensorProto.FLOAT,
-                                           [members, steps, p, batch])],
-            self.inits)
-        proto = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
-                                  producer_name="flora-pipeline")
-        proto.ir_version = 10  # what onnxruntime ≥ 1.17 reads (torch.export writes the same)
-        return proto
+                                           [members, steps, len(self.position), batch])])
 
 
 class _LogicGraph(_Nodes):
@@ -530,15 +493,6 @@ def _export(module: nn.Module, example: torch.Tensor, path: Path, outputs: list[
     os.replace(tmp, path)
 
 
-def _save(proto, path: Path) -> None:
-    """onnx.save, atomically (temp file + rename)."""
-    import onnx
-
-    tmp = path.with_name(f".{path.name}.tmp")
-    onnx.save(proto, str(tmp))
-    os.replace(tmp, path)
-
-
 def _export_scorer(
     model: ScoringLogicNetwork, example: torch.Tensor, path: Path, predicates_path: Path
 ) -> None:
@@ -588,24 +542,6 @@ def _natural_predicates(proto, x_rev: str, batch: str, members: int,
         "predicates", TensorProto.FLOAT, [batch, members, None, None]))
 
 
-def _set_metadata(path: Path, meta: dict[str, str]) -> None:
-    import onnx
-
-    proto = onnx.load(str(path))
-    del proto.metadata_props[:]
-    for k, v in meta.items():
-        proto.metadata_props.add(key=k, value=v)
-    onnx.checker.check_model(proto, full_check=True)
-    _save(proto, path)
-
-
-def session(path: Path | bytes, threads: int = 1):
-    """An onnxruntime session with ``threads`` intra-op threads (`export.scorer.onnx_session`)."""
-    from export.scorer import onnx_session
-
-    return onnx_session(path, threads)
-
-
 def parity(model: ScoringLogicNetwork, path: Path, inputs: list[np.ndarray]) -> float:
     """Largest |onnxruntime − torch| over both outputs and all ``inputs`` ([N, T, S] each)."""
     sess = session(path)
@@ -619,12 +555,6 @@ def parity(model: ScoringLogicNetwork, path: Path, inputs: list[np.ndarray]) -> 
             worst, float(np.abs(got_s - s.numpy()).max()), float(np.abs(got_m - m.numpy()).max())
         )
     return worst
-
-
-def random_windows(n: int, steps: int, caps: np.ndarray, seed: int) -> np.ndarray:
-    """Fresh random inputs in the catalogue's ranges (uniform in ±cap, caps default 10)."""
-    rng = np.random.default_rng(seed)
-    return (rng.uniform(-1, 1, (n, steps, len(caps))) * caps).astype(np.float32)
 
 
 def export(
