@@ -275,3 +275,25 @@ def test_the_predicate_graph_computes_every_catalogue_predicate(tmp_path: Path) 
     assert np.abs(got_p - want_p).max() <= 1e-5
     got = session(tmp_path / "scorer.onnx").run(["score"], {"signals": x})[0]
     assert np.abs(got - want).max() <= 1e-5
+
+
+def test_a_model_beyond_the_written_graphs_exports_through_torch(tmp_path: Path) -> None:
+    """At h > 40 the exponentials need the training graph's max shift: scorer.onnx and
+    predicates.onnx then come from torch.export of the training graph, with the same
+    contract (inputs, outputs, metadata) and parity."""
+    import onnx
+
+    from export import onnx as onnx_export
+
+    names = ["InDrivable", "SafeTTC", "LeadClose"]
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=2, jitter=0.05)
+    net = ScoringLogicNetwork(layer, members=2, hardness=45.0, seed=3).eval()
+    assert not onnx_export._LogicGraph.applies(net)
+    meta = {"scenario_type": "following", "signal_names": SIGNAL_NAMES, "window_steps": 80,
+            "hz": 20.0, "training_run_id": "", "predicate_names": names}
+    report = onnx_export.export(net, tmp_path, meta)
+    assert report["max_abs_diff"] <= 1e-5 and report["max_abs_diff_predicates"] <= 1e-5
+    proto = onnx.load(str(tmp_path / "scorer.onnx"))
+    assert proto.producer_name == "pytorch"  # the torch.export path, not the written graphs
+    assert [o.name for o in proto.graph.output] == ["score", "member_scores"]
+    assert {p.key for p in proto.metadata_props} >= {"signal_names", "window_steps", "members"}
