@@ -322,7 +322,11 @@ def ablate(
 @app.command("export")
 def export_cmd(
     scenario_type: Annotated[str, typer.Option("--scenario-type", help="One of scenarios.types.")],
-    model_dir: Annotated[Path | None, typer.Option(help="Default: paths.models/<type>.")] = None,
+    model_dir: Annotated[
+        Path | None,
+        typer.Option(help="Default: paths.models/<type>. Given, the export's metrics go to "
+                     "<model-dir>/export/<type>.json, not under paths.metrics (the pipeline's)."),
+    ] = None,
     no_track: Annotated[bool, typer.Option("--no-track", help="Do not log to MLflow.")] = False,
     params: ParamsOpt = None,
     overrides: SetOpt = None,
@@ -332,7 +336,8 @@ def export_cmd(
 
     cfg = _config(params, overrides)
     try:
-        m = stage.run(cfg, scenario_type, model_dir=model_dir, track=not no_track)
+        m = stage.run(cfg, scenario_type, model_dir=model_dir, metrics_dir=model_dir,
+                      track=not no_track)
     except (FileNotFoundError, ValueError, RuntimeError) as exc:
         err_console.print(f"[red]error:[/red] {escape(str(exc))}")
         raise typer.Exit(2) from exc

@@ -39,3 +39,30 @@ def test_config_errors_are_clear(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "synth.logs" in res.stderr
     res = runner.invoke(app, ["synth", "--set", "nonsense", "--out", str(tmp_path)])
     assert res.exit_code == 2 and "KEY=VALUE" in res.stderr
+
+
+def test_export_of_a_model_dir_keeps_its_metrics_out_of_the_pipeline(tmp_path: Path) -> None:
+    """`flora export --model-dir D` writes scorer.onnx, rules.json and its metrics into D; the
+    pipeline's metrics (paths.metrics, what DVC tracks) stay untouched."""
+    import torch
+
+    from pipeline.config import load_config
+    from training.train import build_model, save_checkpoint
+
+    root = Path(__file__).resolve().parents[1]
+    names = ["InDrivable", "SafeTTC", "LeadClose"]
+    cfg = load_config(root / "params.yaml", {"training.members": 2})
+    torch.manual_seed(0)
+    model_dir = tmp_path / "mine"
+    save_checkpoint(model_dir / "ensemble.pt", build_model(cfg, names), cfg, "stopping", names,
+                    None)
+    pipeline_metrics = tmp_path / "pipeline_metrics"
+    res = runner.invoke(app, [
+        "export", "--scenario-type", "stopping", "--model-dir", str(model_dir), "--no-track",
+        "--set", "training.members=2", "--set", f"paths.metrics={pipeline_metrics}",
+        "--set", f"paths.predicates={tmp_path / 'no_windows'}"])
+    assert res.exit_code == 0, res.output
+    assert (model_dir / "scorer.onnx").exists() and (model_dir / "rules.json").exists()
+    written = json.loads((model_dir / "export" / "stopping.json").read_text())
+    assert written["onnx_max_abs_diff"] <= 1e-5
+    assert not pipeline_metrics.exists()
