@@ -138,8 +138,9 @@ class _PredicateGraph(_Nodes):
         x = self.op("Reshape", self.op("Tanh", x), ints([0, 0, -1, steps]))  # [M, P, N, T']
         return self.op("Transpose", x, perm=[0, 3, 1, 2])  # [M, T', P, N], internal order
 
-    def model(self, steps: int, n_signals: int, members: int, batch: str = "N"):
+    def model(self, n_signals: int, members: int, batch: str = "N"):
         """A ModelProto: input ``signals`` [N, T, S], output ``x_rev`` [M, T', P, N]."""
+        steps = self.steps
         from onnx import TensorProto, helper
 
         self.nodes.append(helper.make_node("Identity", [self.output], ["x_rev"]))
@@ -194,18 +195,15 @@ class _LogicGraph(_Nodes):
     def applies(model: ScoringLogicNetwork) -> bool:
         return _PredicateGraph.applies(model) and 0 < model.hardness <= SHIFT_FREE_MAX_HARDNESS
 
-    def _gated(self, a: str, b: str, logits: torch.Tensor, neg_h: str, shape: tuple) -> str:
-        """`training.sln._gated`: b + (a − b)·u, u = σ(−h·(a − b))·(w∧ − w∨) + w∨."""
-        w = logits.softmax(-1).detach().numpy()  # [..., 2]
-        d = self.op("Sub", a, b)
-        u = self.op("Sigmoid", self.op("Mul", d, neg_h))
-        u = self.op("Add", self.op("Mul", u, self.const((w[..., 0] - w[..., 1]).reshape(shape))),
-                    self.const(w[..., 1].reshape(shape)))
-        return self.op("Add", b, self.op("Mul", d, u))
-
     def _pair(self, a: str, b: str, logits: torch.Tensor) -> str:
-        """One gated ∧/∨ of a and b; ``logits`` [..., 2] broadcast against them."""
-        return self._gated(a, b, logits, self.neg_h, tuple(logits.shape[:-1]))
+        """One gated ∧/∨ of a and b, ``logits`` [..., 2] broadcast against them:
+        `training.sln._gated`, b + (a − b)·u with u = σ(−h·(a − b))·(w∧ − w∨) + w∨."""
+        w = logits.softmax(-1).numpy()  # [..., 2]
+        d = self.op("Sub", a, b)
+        u = self.op("Sigmoid", self.op("Mul", d, self.neg_h))
+        u = self.op("Add", self.op("Mul", u, self.const(w[..., 0] - w[..., 1])),
+                    self.const(w[..., 1]))
+        return self.op("Add", b, self.op("Mul", d, u))
 
     def _aggregate(self, x: str, n: int, axis: int, logits: torch.Tensor, in_tree_order: bool
                    ) -> str:
@@ -255,7 +253,7 @@ class _LogicGraph(_Nodes):
         self.p = p
         self.ones = self.const(np.ones((1, self.steps)))
         h = self.const(m.hardness)
-        neg_h = self.neg_h = self.const(-m.hardness)
+        self.neg_h = self.const(-m.hardness)
         n_axis = self.op("Slice", self.op("Shape", x_all), self.ints([3]), self.ints([4]))
         gate_shape = self.op("Concat", self.ints([1, 1, p]), n_axis, axis=0)  # [1, 1, P, N]
         self._n += 1  # one [1, T', P, N] block per member
@@ -305,7 +303,7 @@ class _LogicGraph(_Nodes):
         both = self.op("Mul", both, self.const(neg.transpose(0, 2, 1).reshape(n_members, 1, 2 * c)))
         a, b = self.op("Slice", both, self.ints([0]), self.ints([c]), self.ints([2])), \
             self.op("Slice", both, self.ints([c]), self.ints([2 * c]), self.ints([2]))
-        clusters = self._gated(a, b, prop.gate[:, None, order], neg_h, (n_members, 1, c))
+        clusters = self._pair(a, b, prop.gate[:, None, order])  # [M, N, C]
         member = self._aggregate(clusters, c, 2, m.aggregate.gate[:, None], True)
         member = self.op("Reshape", member, self.ints([n_members, -1]))  # [M, N]
         score = self._aggregate(member, n_members, 0, m.ensemble.gate[0, :, None], False)
@@ -443,8 +441,7 @@ def crisp_scorer(model: ScoringLogicNetwork, steps: int, n_signals: int):
 
     if not _CrispGraph.applies(model):
         return None
-    example = torch.zeros(1, steps, n_signals)
-    proto, position = _predicates_proto(model, example)
+    proto, position = _predicates_proto(model, steps, n_signals)
     batch = proto.graph.input[0].type.tensor_type.shape.dim[0].dim_param or "N"
     _CrispGraph(model, "x_rev", steps, batch, position).attach(proto)
     onnx.checker.check_model(proto, full_check=True)
@@ -504,7 +501,7 @@ def _export_scorer(
         _export(_Scores(model), example, path, ["score", "member_scores"])
         _export(_Predicates(model), example, predicates_path, ["predicates"])
         return
-    proto, position = _predicates_proto(model, example)
+    proto, position = _predicates_proto(model, example.shape[1], example.shape[2])
     batch = proto.graph.input[0].type.tensor_type.shape.dim[0].dim_param or "N"
     preds = type(proto)()
     preds.CopyFrom(proto)
@@ -514,10 +511,11 @@ def _export_scorer(
     _save(proto, path)
 
 
-def _predicates_proto(model: ScoringLogicNetwork, example: torch.Tensor):
-    """(ModelProto signals → ``x_rev`` [M, T', P, N], ``position`` of each predicate on P)."""
-    g = _PredicateGraph(model.predicates, example.shape[1])
-    return g.model(example.shape[1], example.shape[2], model.members), g.position
+def _predicates_proto(model: ScoringLogicNetwork, steps: int, n_signals: int):
+    """(ModelProto signals [N, steps, n_signals] → ``x_rev`` [M, T', P, N], ``position`` of
+    each predicate on P)."""
+    g = _PredicateGraph(model.predicates, steps)
+    return g.model(n_signals, model.members), g.position
 
 
 def _natural_predicates(proto, x_rev: str, batch: str, members: int,
