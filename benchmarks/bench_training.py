@@ -4,11 +4,16 @@ reference implementation (a Python loop over members, G/F through [T, T] masks) 
 the same run:
 
     .venv/bin/python benchmarks/bench_training.py [--steps 10] [--threads 2]
+
+The first row runs with glibc's default malloc settings, the rest after
+`pipeline.allocator.retain_freed_memory()` (what every `flora` command does); the minor
+page faults per step show the difference.
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
 import torch
@@ -16,6 +21,7 @@ from torch import nn
 
 from features.catalogue import NUM_SIGNALS, SIGNAL_NAMES
 from features.predicates import ACTION_NAMES, CONDITION_NAMES, PredicateLayer
+from pipeline.allocator import retain_freed_memory
 from training.sln import ScoringLogicNetwork, pair_indices
 from training.train import tighten_
 
@@ -84,6 +90,10 @@ class NaiveSLN(nn.Module):
         return torch.stack(scores).min(0).values
 
 
+def _faults() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
 def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool) -> float:
     def one() -> None:
         opt.zero_grad(set_to_none=True)
@@ -96,9 +106,10 @@ def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool) -> 
             model.raise_and_weights(1e-2, 2.0)
 
     one()
-    t0 = time.perf_counter()
+    f0, t0 = _faults(), time.perf_counter()
     for _ in range(steps):
         one()
+    step_time.faults = (_faults() - f0) / steps
     return (time.perf_counter() - t0) / steps
 
 
@@ -112,17 +123,25 @@ def main() -> None:
     torch.manual_seed(0)
     x = torch.randn(B, T, NUM_SIGNALS)
     rows = []
+
+    def sln(p: int, agg: str) -> tuple[nn.Module, torch.optim.Optimizer]:
+        names = list(ACTION_NAMES) + list(CONDITION_NAMES[: p - len(ACTION_NAMES)])
+        layer = PredicateLayer(names, SIGNAL_NAMES, members=M)
+        model = ScoringLogicNetwork(layer, members=M, aggregation=agg, hardness=30.0)
+        return model, torch.optim.Adam(model.parameters(), lr=1e-2)
+
+    sec = step_time(*sln(40, "tree"), x, args.steps, sln=True)  # glibc's defaults first
+    rows.append((f"P=40, M={M}, tree, glibc malloc defaults", sec * 1e3, B / sec, "",
+                 step_time.faults))
+    retained = retain_freed_memory()
     for p in (40, 83):
         names = list(ACTION_NAMES) + list(CONDITION_NAMES[: p - len(ACTION_NAMES)])
         base = None
         for agg in ("tree", "chain"):
-            layer = PredicateLayer(names, SIGNAL_NAMES, members=M)
-            model = ScoringLogicNetwork(layer, members=M, aggregation=agg, hardness=30.0)
-            opt = torch.optim.Adam(model.parameters(), lr=1e-2)
             steps = args.steps if agg == "tree" else max(2, args.steps // 5)
-            sec = step_time(model, opt, x, steps, sln=True)
+            sec = step_time(*sln(p, agg), x, steps, sln=True)
             base = base or sec
-            rows.append((f"P={p}, M={M}, {agg}", sec * 1e3, B / sec, None))
+            rows.append((f"P={p}, M={M}, {agg}", sec * 1e3, B / sec, None, step_time.faults))
         naive = NaiveSLN(names, M, 30.0)
         opt = torch.optim.Adam(naive.parameters(), lr=1e-2)
         sec = step_time(naive, opt, x, args.naive_steps, sln=False)
@@ -132,17 +151,22 @@ def main() -> None:
                 sec * 1e3,
                 B / sec,
                 None,
+                step_time.faults,
             )
         )
         tree_rate = rows[-3][2]
-        rows[-3] = rows[-3][:3] + (f"{tree_rate / rows[-1][2]:.0f}× naive",)
-        rows[-2] = rows[-2][:3] + (f"{rows[-2][2] / rows[-1][2]:.1f}× naive",)
-        rows[-1] = rows[-1][:3] + ("1×",)
-    print(f"\nbatch {B}, T={T}, {args.threads} threads, one Adam step + α/β steps per batch\n")
-    print(f"| {'case':66s} | {'ms/step':>8s} | {'windows/s':>9s} | {'vs naive':>10s} |")
-    print(f"|{'-' * 68}|{'-' * 10}|{'-' * 11}|{'-' * 12}|")
-    for name, ms, rate, ratio in rows:
-        print(f"| {name:66s} | {ms:8.1f} | {rate:9.0f} | {ratio:>10s} |")
+        rows[-3] = rows[-3][:3] + (f"{tree_rate / rows[-1][2]:.0f}× naive", rows[-3][4])
+        rows[-2] = rows[-2][:3] + (f"{rows[-2][2] / rows[-1][2]:.1f}× naive", rows[-2][4])
+        rows[-1] = rows[-1][:3] + ("1×", rows[-1][4])
+        if p == 40:
+            rows[0] = rows[0][:3] + (f"{rows[0][2] / rows[-1][2]:.0f}× naive", rows[0][4])
+    print(f"\nbatch {B}, T={T}, {args.threads} threads, one Adam step + α/β steps per batch; "
+          f"freed memory retained after the first row: {retained}\n")
+    print(f"| {'case':66s} | {'ms/step':>8s} | {'windows/s':>9s} | {'vs naive':>10s} "
+          f"| {'faults/step':>11s} |")
+    print(f"|{'-' * 68}|{'-' * 10}|{'-' * 11}|{'-' * 12}|{'-' * 13}|")
+    for name, ms, rate, ratio, faults in rows:
+        print(f"| {name:66s} | {ms:8.1f} | {rate:9.0f} | {ratio:>10s} | {faults:11.0f} |")
     print("\ntarget: ≥ 5,000 windows/s for P = 40, M = 10 on 2 cores")
 
 

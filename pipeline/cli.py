@@ -16,6 +16,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from pipeline.allocator import retain_freed_memory
 from pipeline.config import ConfigError, FloraConfig, load_config
 
 app = typer.Typer(
@@ -62,6 +63,7 @@ def main(
         level=logging.DEBUG if verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    retain_freed_memory()  # training / evaluation: no page faults per freed tensor
 
 
 @app.command()
