@@ -38,13 +38,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from etl.errors import FloraInputError
-from etl.nuplan_db import read_log, read_log_meta
-from etl.nuplan_map import load_map, map_file
-from etl.scenarios import assign_splits, window_starts
 from features.catalogue import SIGNAL_INDEX, SIGNAL_NAMES, manifest_entries
-from features.scenes import ego_plan, log_scene
-from features.signals import lateral_from_start, signals_for
 from pipeline.config import FloraConfig
+
+# The ETL's own imports (logs, maps, scenes, signals: pyogrio, pandas, scipy, the compiled
+# geometry; ~1.2 s) happen inside the functions that write windows, so the readers of the
+# tensors (`read_windows`: train, critic, export, evaluate) do not pay for them.
 
 logger = logging.getLogger(__name__)
 
@@ -102,6 +101,9 @@ def _fingerprint(db: Path, cfg: FloraConfig, maps_dir: Path) -> str:
     h = hashlib.sha256()
     h.update(code_fingerprint().encode())
     h.update(_file_digest(db.resolve(), *_stat_key(db)).encode())
+    from etl.nuplan_db import read_log_meta
+    from etl.nuplan_map import map_file
+
     try:
         gpkg, _, _ = map_file(maps_dir, read_log_meta(db).map_name)
         h.update(_file_digest(gpkg.resolve(), *_stat_key(gpkg)).encode())
@@ -157,6 +159,12 @@ def log_windows(
     db: Path, maps_dir: Path, cfg: FloraConfig, split: str
 ) -> tuple[dict[str, pa.Table], LogResult]:
     """All windows of one log as one Arrow table per scenario type."""
+    from etl.nuplan_db import read_log
+    from etl.nuplan_map import load_map
+    from etl.scenarios import window_starts
+    from features.scenes import ego_plan, log_scene
+    from features.signals import lateral_from_start, signals_for
+
     steps, hz = cfg.etl.window_steps, cfg.etl.hz
     log = read_log(db)
     result = LogResult(db.stem, split)
@@ -296,6 +304,8 @@ def log_jobs(
     cfg: FloraConfig, logs_dir: Path | None, maps_dir: Path | None, out_dir: Path
 ) -> tuple[list[Path], dict[str, str], list[tuple]]:
     """The logs under ``logs_dir``, their splits (by log) and one worker job per log."""
+    from etl.scenarios import assign_splits
+
     logs_dir = Path(logs_dir or cfg.path("logs"))
     maps_dir = Path(maps_dir or cfg.path("maps"))
     dbs = sorted(logs_dir.glob("*.db"))
