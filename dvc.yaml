@@ -40,6 +40,11 @@ stages:
     deps:
       - data/synth/logs
       - data/synth/maps
+      - etl/nuplan_db.py
+      - etl/nuplan_map.py
+      - etl/scenarios.py
+      - features/catalogue.py
+      - features/tensors.py
       - features/perturbations.py
       - features/negatives.py
       - features/signals.py
