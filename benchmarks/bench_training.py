@@ -94,7 +94,9 @@ def _faults() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
-def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool) -> float:
+def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool
+              ) -> tuple[float, float]:
+    """(seconds, minor page faults) per step, after one untimed step."""
     def one() -> None:
         opt.zero_grad(set_to_none=True)
         out = model(x)
@@ -109,8 +111,7 @@ def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool) -> 
     f0, t0 = _faults(), time.perf_counter()
     for _ in range(steps):
         one()
-    step_time.faults = (_faults() - f0) / steps
-    return (time.perf_counter() - t0) / steps
+    return (time.perf_counter() - t0) / steps, (_faults() - f0) / steps
 
 
 def main() -> None:
@@ -130,28 +131,25 @@ def main() -> None:
         model = ScoringLogicNetwork(layer, members=M, aggregation=agg, hardness=30.0)
         return model, torch.optim.Adam(model.parameters(), lr=1e-2)
 
-    sec = step_time(*sln(40, "tree"), x, args.steps, sln=True)  # glibc's defaults first
-    rows.append((f"P=40, M={M}, tree, glibc malloc defaults", sec * 1e3, B / sec, "",
-                 step_time.faults))
+    sec, faults = step_time(*sln(40, "tree"), x, args.steps, sln=True)  # glibc's defaults first
+    rows.append((f"P=40, M={M}, tree, glibc malloc defaults", sec * 1e3, B / sec, "", faults))
     retained = retain_freed_memory()
     for p in (40, 83):
         names = list(ACTION_NAMES) + list(CONDITION_NAMES[: p - len(ACTION_NAMES)])
-        base = None
         for agg in ("tree", "chain"):
             steps = args.steps if agg == "tree" else max(2, args.steps // 5)
-            sec = step_time(*sln(p, agg), x, steps, sln=True)
-            base = base or sec
-            rows.append((f"P={p}, M={M}, {agg}", sec * 1e3, B / sec, None, step_time.faults))
+            sec, faults = step_time(*sln(p, agg), x, steps, sln=True)
+            rows.append((f"P={p}, M={M}, {agg}", sec * 1e3, B / sec, None, faults))
         naive = NaiveSLN(names, M, 30.0)
         opt = torch.optim.Adam(naive.parameters(), lr=1e-2)
-        sec = step_time(naive, opt, x, args.naive_steps, sln=False)
+        sec, faults = step_time(naive, opt, x, args.naive_steps, sln=False)
         rows.append(
             (
                 f"P={p}, M={M}, naive reference (member loop, [T,T] masks, chain)",
                 sec * 1e3,
                 B / sec,
                 None,
-                step_time.faults,
+                faults,
             )
         )
         tree_rate = rows[-3][2]
