@@ -1,4 +1,5 @@
 # The pipeline. Each stage runs one CLI command; deps/params/outs are exactly what it uses.
+# Code deps: every repo module the stage imports, at any depth (tests/test_dvc.py checks it).
 stages:
   synth:
     cmd: python -m pipeline synth
@@ -30,6 +31,7 @@ stages:
       - features/scenes.py
       - features/tensors.py
       - features/predicates.py
+      - etl/schema.py
     params:
       - etl
       - scenarios
@@ -50,6 +52,8 @@ stages:
       - features/signals.py
       - features/geometry.py
       - features/scenes.py
+      - etl/schema.py
+      - features/predicates.py
     params:
       - etl
       - scenarios
@@ -65,6 +69,16 @@ stages:
         - training/sln.py
         - training/train.py
         - features/predicates.py
+        - etl/nuplan_db.py
+        - etl/nuplan_map.py
+        - etl/scenarios.py
+        - etl/schema.py
+        - features/catalogue.py
+        - features/geometry.py
+        - features/scenes.py
+        - features/signals.py
+        - features/tensors.py
+        - training/auroc.py
       params:
         - training
         - predicates
@@ -88,6 +102,19 @@ stages:
         - export/rules.schema.json
         - export/stage.py
         - features/predicates.py
+        - etl/nuplan_db.py
+        - etl/nuplan_map.py
+        - etl/scenarios.py
+        - etl/schema.py
+        - export/scorer.py
+        - features/catalogue.py
+        - features/geometry.py
+        - features/scenes.py
+        - features/signals.py
+        - features/tensors.py
+        - training/auroc.py
+        - training/sln.py
+        - training/train.py
       outs:
         - models/${item}/scorer.onnx
         - models/${item}/predicates.onnx
@@ -104,6 +131,19 @@ stages:
         - data/negatives
         - evaluation/critic.py
         - export/graph.py
+        - etl/nuplan_db.py
+        - etl/nuplan_map.py
+        - etl/scenarios.py
+        - etl/schema.py
+        - export/rules.py
+        - export/scorer.py
+        - features/catalogue.py
+        - features/geometry.py
+        - features/predicates.py
+        - features/scenes.py
+        - features/signals.py
+        - features/tensors.py
+        - training/auroc.py
       params:
         - critic
       outs:
@@ -129,6 +169,18 @@ stages:
       - export/onnx.py
       - features/signals.py
       - features/geometry.py
+      - etl/nuplan_db.py
+      - etl/nuplan_map.py
+      - etl/scenarios.py
+      - etl/schema.py
+      - export/rules.py
+      - features/catalogue.py
+      - features/predicates.py
+      - features/scenes.py
+      - features/tensors.py
+      - training/auroc.py
+      - training/sln.py
+      - training/train.py
     params:
       - evaluation
       - etl
@@ -147,6 +199,28 @@ stages:
       - metrics/critic
       - evaluation/report.py
       - export/scorer.py
+      - etl/nuplan_db.py
+      - etl/nuplan_map.py
+      - etl/scenarios.py
+      - etl/schema.py
+      - evaluation/critic.py
+      - evaluation/metrics.py
+      - evaluation/proposals.py
+      - evaluation/scorers.py
+      - evaluation/simulator.py
+      - evaluation/stage.py
+      - export/graph.py
+      - export/onnx.py
+      - export/rules.py
+      - features/catalogue.py
+      - features/geometry.py
+      - features/predicates.py
+      - features/scenes.py
+      - features/signals.py
+      - features/tensors.py
+      - training/auroc.py
+      - training/sln.py
+      - training/train.py
     params:
       - evaluation
     outs:

@@ -211,7 +211,7 @@ def train(cfg: FloraConfig, data: CriticData, progress: bool = True) -> dict:
     import torch
     from tqdm import tqdm
 
-    from training.train import auroc
+    from training.auroc import auroc
 
     c = cfg.critic
     torch.set_num_threads(c.threads)
@@ -278,7 +278,7 @@ def val_report(model: torch.nn.Module, data: CriticData) -> dict:
     """Val AUROC of demonstrations vs negatives, overall and per perturbation kind."""
     import torch
 
-    from training.train import auroc
+    from training.auroc import auroc
 
     with torch.no_grad():
         pos = model(torch.tensor(data.val_pos)).numpy()  # a copy: Arrow buffers are read-only

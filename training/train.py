@@ -28,6 +28,7 @@ from features.catalogue import SIGNAL_NAMES
 from features.predicates import PredicateLayer, predicate_names
 from features.tensors import read_windows
 from pipeline.config import FloraConfig
+from training.auroc import auroc
 from training.sln import ScoringLogicNetwork
 
 logger = logging.getLogger(__name__)
@@ -67,22 +68,6 @@ def tighten_(model: ScoringLogicNetwork, alpha: float) -> None:
         if alpha > 0 and layer.theta_raw.grad is not None:
             layer.theta_raw.add_(alpha * torch.sign(layer.theta_raw.grad))
         layer.clamp_()
-
-
-def auroc(pos: np.ndarray, neg: np.ndarray) -> float:
-    """P(score of a demonstration > score of a perturbed plan), ties count ½ (Mann–Whitney)."""
-    if len(pos) == 0 or len(neg) == 0:
-        return float("nan")
-    allv = np.concatenate([pos, neg])
-    order = allv.argsort(kind="mergesort")
-    ranks = np.empty(len(allv))
-    sorted_v = allv[order]
-    # average ranks for ties
-    _, first, counts = np.unique(sorted_v, return_index=True, return_counts=True)
-    avg = first + (counts - 1) / 2.0 + 1
-    ranks[order] = np.repeat(avg, counts)
-    u = ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2
-    return float(u / (len(pos) * len(neg)))
 
 
 @torch.no_grad()

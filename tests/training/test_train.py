@@ -12,7 +12,8 @@ import torch
 
 from features.catalogue import SIGNAL_NAMES
 from pipeline.config import load_config
-from training.train import Data, auroc, build_model, load_checkpoint, tighten_, train
+from training.auroc import auroc
+from training.train import Data, build_model, load_checkpoint, tighten_, train
 
 REPO = Path(__file__).resolve().parents[2]
 NAMES = [
