@@ -445,29 +445,19 @@ class MapIndex:
         A node holds a point when its corridor does, with flat ends as its polygon has. Of
         these nodes, the one with the least cost wins: the distance to its baseline +
         HEADING_WEIGHT_M_PER_RAD × |heading error at its nearest point|, with the lane heading
-        taken as in project_to_baseline. Ties go to the lowest node.
+        taken as in project_to_baseline. Ties go to the lowest node. Compiled: `_tie_kernel`
+        (the numpy version it replaces, ~30 array calls on a few entries, was ~8 % of a
+        closed-loop re-plan; tests/features/test_geometry.py keeps it as the reference).
         """
-        node = self._seg_node[seg]
-        start = _run_starts(point, node)  # one run per (point, node)
-        run = np.repeat(np.arange(len(start)), np.diff(np.r_[start, len(seg)]))
-        at_min = np.flatnonzero(d2 == np.minimum.reduceat(d2, start)[run])
-        nearest = at_min[np.r_[True, run[at_min][1:] != run[at_min][:-1]]]  # entry of each run
-        k, tk = seg[nearest], t[nearest]
-        end = self._seg_end[k]  # beyond the flat end of the first or last segment?
-        capped = (((end & 1) > 0) & (tk <= 0.0)) | (((end & 2) > 0) & (tk >= 1.0))
-        cost = np.where(capped, np.inf, np.sqrt(d2[nearest]))
-        if heading is not None:
-            s = self._v_s[self._seg_vertex[k]] + tk * self._seg_length[k]
-            error = _wrap(heading[point[nearest]] - self._heading_local(node[nearest], s))
-            cost += HEADING_WEIGHT_M_PER_RAD * np.abs(error)
-        owner = point[nearest]
-        first = _run_starts(owner)  # one group of runs per point
-        best = np.minimum.reduceat(cost, first)
-        winner = np.flatnonzero(cost == best[np.repeat(np.arange(len(first)),
-                                                       np.diff(np.r_[first, len(cost)]))])
-        winner = winner[np.r_[True, owner[winner][1:] != owner[winner][:-1]]]
-        found = np.isfinite(best)
-        return owner[first], np.where(found, k[winner], -1), tk[winner]
+        n = len(point)
+        out = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n)
+        has = heading is not None
+        count = _tie_kernel(
+            has, np.ascontiguousarray(heading if has else np.zeros(0), dtype=np.float64),
+            point, seg, d2, t, self._seg_node, self._seg_end, self._seg_vertex,
+            self._seg_length, self.length_m, self._lut, self._lut_start, self._last_segment,
+            self._v_s, self._v_inv_span, self._v_x, self._v_dx, self._v_y, self._v_dy, *out)
+        return tuple(v[:count] for v in out)
 
     def _locate_off_corridor(self, p: np.ndarray, heading: np.ndarray | None
                              ) -> tuple[np.ndarray, np.ndarray]:
@@ -1166,6 +1156,76 @@ def _lane_pick(px, py, inv_cell, nx, ny, pages_x, page_table, codes, base, width
                     tie_d2[n_ties], tie_t[n_ties] = d2, t
                 n_ties += 1
     return n_ties
+
+
+@njit(cache=True, nogil=True)
+def _tie_kernel(has_heading, heading, point, seg, d2, t, seg_node, seg_end, seg_vertex,
+                seg_length, length_m, lut, lut_start, last_segment, v_s, v_inv_span, v_x, v_dx,
+                v_y, v_dy, out_point, out_seg, out_t):
+    """`MapIndex._break_tie` over the entries (point, seg, d², t) [M], grouped by point then
+    node: per point the winning node's nearest segment (-1: none) and t, into ``out_*``;
+    returns the number of points. Per (point, node) run the entry of least d² (the first of
+    equals), its cost sqrt(d²) (∞ beyond a flat end) + HEADING_WEIGHT_M_PER_RAD × |heading
+    error|; per point the first run of least cost. The same operations as the numpy version
+    (`_vertex_at`, `_point_local`, `_heading_local`, `_wrap`), so the same floats."""
+    n = len(point)
+    i = 0
+    count = 0
+    inv_lut = 1.0 / _LUT_STEP_M
+    while i < n:
+        pt = point[i]
+        j = i
+        while j < n and point[j] == pt:
+            j += 1
+        best, win_k, win_t = np.inf, -1, 0.0
+        r = i
+        first = True
+        while r < j:  # one run per node
+            node = seg_node[seg[r]]
+            near, q = r, r + 1
+            while q < j and seg_node[seg[q]] == node:
+                if d2[q] < d2[near]:
+                    near = q
+                q += 1
+            k, tk = seg[near], t[near]
+            end = seg_end[k]
+            if ((end & 1) > 0 and tk <= 0.0) or ((end & 2) > 0 and tk >= 1.0):
+                cost = np.inf
+            else:
+                cost = np.sqrt(d2[near])
+            if has_heading:
+                s = v_s[seg_vertex[k]] + tk * seg_length[k]
+                before = max(s - HEADING_STEP_M, 0.0)
+                after = min(s + HEADING_STEP_M, length_m[node])
+                xb, yb = _baseline_point(node, before, lut, lut_start, last_segment, v_s,
+                                         v_inv_span, v_x, v_dx, v_y, v_dy, inv_lut)
+                xa, ya = _baseline_point(node, after, lut, lut_start, last_segment, v_s,
+                                         v_inv_span, v_x, v_dx, v_y, v_dy, inv_lut)
+                error = (heading[pt] - np.arctan2(ya - yb, xa - xb) + np.pi) % (2 * np.pi) - np.pi
+                cost += HEADING_WEIGHT_M_PER_RAD * abs(error)
+            if first or cost < best:
+                best, win_k, win_t, first = cost, k, tk, False
+            r = q
+        out_point[count] = pt
+        out_seg[count] = win_k if np.isfinite(best) else -1
+        out_t[count] = win_t
+        count += 1
+        i = j
+    return count
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _baseline_point(node, s, lut, lut_start, last_segment, v_s, v_inv_span, v_x, v_dx, v_y,
+                    v_dy, inv_lut):
+    """`MapIndex._point_local` of one node and s (`_vertex_at`'s lookup and steps)."""
+    k = min(np.int64(s * inv_lut), lut_start[node + 1] - lut_start[node] - 1)
+    i = lut[lut_start[node] + k]
+    last = last_segment[node]
+    top = len(v_s) - 1
+    while i < last and v_s[min(i + 1, top)] <= s:
+        i += 1
+    frac = (s - v_s[i]) * v_inv_span[i]
+    return v_x[i] + frac * v_dx[i], v_y[i] + frac * v_dy[i]
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -257,6 +257,48 @@ def test_locate_agrees_with_lanes_at_and_project_to_baseline(town: NuPlanMap,
     assert (np.abs(index.sample_s[sample] - fix.s[ok]) <= 0.5 + 1e-9).all()
 
 
+def _break_tie_numpy(index: MapIndex, heading, point, seg, d2, t):
+    """The numpy `MapIndex._break_tie` that the compiled `_tie_kernel` replaced: the reference
+    it must equal bit for bit (ETL outputs go through it)."""
+    from features.geometry import HEADING_WEIGHT_M_PER_RAD, _run_starts, _wrap
+
+    node = index._seg_node[seg]
+    start = _run_starts(point, node)  # one run per (point, node)
+    run = np.repeat(np.arange(len(start)), np.diff(np.r_[start, len(seg)]))
+    at_min = np.flatnonzero(d2 == np.minimum.reduceat(d2, start)[run])
+    nearest = at_min[np.r_[True, run[at_min][1:] != run[at_min][:-1]]]  # entry of each run
+    k, tk = seg[nearest], t[nearest]
+    end = index._seg_end[k]
+    capped = (((end & 1) > 0) & (tk <= 0.0)) | (((end & 2) > 0) & (tk >= 1.0))
+    cost = np.where(capped, np.inf, np.sqrt(d2[nearest]))
+    if heading is not None:
+        s = index._v_s[index._seg_vertex[k]] + tk * index._seg_length[k]
+        error = _wrap(heading[point[nearest]] - index._heading_local(node[nearest], s))
+        cost += HEADING_WEIGHT_M_PER_RAD * np.abs(error)
+    owner = point[nearest]
+    first = _run_starts(owner)  # one group of runs per point
+    best = np.minimum.reduceat(cost, first)
+    winner = np.flatnonzero(cost == best[np.repeat(np.arange(len(first)),
+                                                   np.diff(np.r_[first, len(cost)]))])
+    winner = winner[np.r_[True, owner[winner][1:] != owner[winner][:-1]]]
+    return owner[first], np.where(np.isfinite(best), k[winner], -1), tk[winner]
+
+
+@pytest.mark.parametrize("with_heading", [True, False])
+def test_compiled_tie_break_equals_the_numpy_reference(index: MapIndex, jx: MapIndex,
+                                                       with_heading: bool) -> None:
+    for ix, seed in ((index, 4), (jx, 5)):
+        pts, heading = _points_on_baselines(ix, 4000, seed=seed, noise_m=1.5)
+        heading = heading + np.random.default_rng(seed).normal(0, 0.6, len(heading))
+        h = heading if with_heading else None
+        p = ix._local(pts)[0]
+        point, *entries = ix._pick(p, np.empty(len(p), np.int64), np.empty(len(p)))
+        assert len(np.unique(point)) > 100  # many points in several corridors
+        got, want = ix._break_tie(h, point, *entries), _break_tie_numpy(ix, h, point, *entries)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g, w)
+
+
 def test_locate_disambiguates_by_heading_and_gives_up_far_away(junction: NuPlanMap,
                                                                jx: MapIndex) -> None:
     p = np.array([[-6.0, -1.5]]) + [X0, Y0]  # where the straight and left connectors overlap
