@@ -123,6 +123,8 @@ class CrispScorer:
             return self.session.run(["score"], {"signals": x})[0]
         import torch
 
+        if not x.flags.writeable:  # torch.from_numpy warns on a read-only array
+            x = x.copy()
         with torch.no_grad():
             score, _ = self.model(torch.from_numpy(x), hard=True)
         return score.numpy()

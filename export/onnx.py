@@ -143,7 +143,8 @@ class _PredicateGraph(_Nodes):
         steps = self.steps
         from onnx import TensorProto, helper
 
-        self.nodes.append(helper.make_node("Identity", [self.output], ["x_rev"]))
+        if not any(n.output[0] == "x_rev" for n in self.nodes):  # a second call: already there
+            self.nodes.append(helper.make_node("Identity", [self.output], ["x_rev"]))
         return super().model(
             "flora_scorer",
             [helper.make_tensor_value_info("signals", TensorProto.FLOAT,
