@@ -446,8 +446,9 @@ class MapIndex:
         these nodes, the one with the least cost wins: the distance to its baseline +
         HEADING_WEIGHT_M_PER_RAD × |heading error at its nearest point|, with the lane heading
         taken as in project_to_baseline. Ties go to the lowest node. Compiled: `_tie_kernel`
-        (the numpy version it replaces, ~30 array calls on a few entries, was ~8 % of a
-        closed-loop re-plan; tests/features/test_geometry.py keeps it as the reference).
+        (the numpy version it replaces made ~30 array calls on a few hundred entries;
+        without it `signals_for` on 15 candidates was ~4 % slower, measured; the tests
+        keep it as the reference, tests/features/test_geometry.py).
         """
         n = len(point)
         out = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n)
