@@ -10,6 +10,9 @@ type's exported models (paths.models): run `dvc repro` first. Where a model is m
 untrained SLN of the type's predicates is exported on the fly (same graph size, same latency).
 The ratio column compares each scorer's speed with the expert-rules scorer measured in the
 same run (ER needs no model: its cost is the planner's floor). Target: SLN ≥ 10× real time.
+Per re-plan it prints the wall time, the scoring and the rest, against the budget that 10× at
+the re-planning rate leaves (10 ms at 10 Hz), and the speed SLN's run would reach with a free
+scorer: where that is below 10× no scorer can meet the target on the machine.
 """
 
 from __future__ import annotations
@@ -96,18 +99,31 @@ def main() -> None:
     print(f"closed loop, {args.scenarios} scenarios × (non-reactive, reactive) × 15 s, "
           f"15 proposals at {cfg.evaluation.replan_hz:g} Hz, 1 thread")
     print(f"{'scorer':8} {'× real time':>12} {'vs ER':>7} "
-          + " ".join(f"{p + ' %':>13}" for p in parts))
+          + " ".join(f"{p + ' %':>13}" for p in parts)
+          + f" {'ms / re-plan':>13} {'scoring ms':>11} {'rest ms':>8}")
     er_speed = None
+    replans = 2 * args.scenarios * -(-steps // sim.replan_every)  # re-plans at k % every == 0
     for name, r in rows.items():
         wall = sum(r[p] for p in parts)
         speed = r["sim_s"] / wall
         er_speed = er_speed or speed
         shares = " ".join(f"{100 * r[p] / wall:13.1f}" for p in parts)
-        print(f"{name:8} {speed:12.1f} {speed / er_speed:7.2f} {shares}")
-    per_call = rows["sln"]["scoring"] / (2 * args.scenarios * steps / sim.replan_every)
-    sln_speed = rows["sln"]["sim_s"] / sum(rows["sln"][p] for p in parts)
-    print(f"SLN scoring per re-plan: {1e3 * per_call:.1f} ms (15 candidates); target ≥ 10× "
-          f"real time: {'met' if sln_speed >= 10 else 'missed'}")
+        per = 1e3 * wall / replans
+        score_ms = 1e3 * r["scoring"] / replans
+        print(f"{name:8} {speed:12.1f} {speed / er_speed:7.2f} {shares} {per:13.2f} "
+              f"{score_ms:11.2f} {per - score_ms:8.2f}")
+    # 10× real time at the re-planning rate leaves this much wall time per re-plan, for
+    # proposals, signals, scoring and the simulation steps in between together
+    budget_ms = 1e3 * sim.replan_every / cfg.etl.hz / 10.0
+    sln = rows["sln"]
+    sln_speed = sln["sim_s"] / sum(sln[p] for p in parts)
+    rest_ms = 1e3 * sum(rows["er"][p] for p in parts if p != "scoring") / replans
+    print(f"budget per re-plan at 10× real time: {budget_ms:.1f} ms. SLN scoring "
+          f"{1e3 * sln['scoring'] / replans:.1f} ms (15 candidates); everything else "
+          f"{rest_ms:.1f} ms (ER's run), so a free scorer would reach "
+          f"{sln['sim_s'] / (sum(sln[p] for p in parts) - sln['scoring']):.1f}× in SLN's run")
+    print(f"target ≥ 10× real time with the SLN scorer: {'met' if sln_speed >= 10 else 'missed'}"
+          f" ({sln_speed:.1f}×)")
 
 
 if __name__ == "__main__":
