@@ -14,6 +14,7 @@ import base64
 import html
 import json
 import logging
+import os
 from pathlib import Path
 
 import numpy as np
@@ -62,10 +63,10 @@ class _Doc:
         self.html.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
 
     def image(self, path: Path, rel_to: Path, caption: str) -> None:
-        try:
-            rel = path.relative_to(rel_to)
-        except ValueError:
-            rel = path
+        """The Markdown links the image relative to ``rel_to`` (the report's folder), with
+        ``..`` where it lies elsewhere (the training curves under models/), so the report
+        still shows it after the repository moves; the HTML embeds it."""
+        rel = Path(os.path.relpath(path.resolve(), rel_to.resolve()))
         self.md += [f"![{caption}]({rel.as_posix()})", ""]
         data = base64.b64encode(path.read_bytes()).decode()
         self.html.append(f'<figure><img src="data:image/png;base64,{data}" '

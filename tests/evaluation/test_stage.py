@@ -47,3 +47,21 @@ def test_evaluate_then_report(synth_dir: Path, etl_small: Path, tmp_path: Path) 
     assert "Table II" in md and "| all |" in md
     assert all(p.exists() for p in paths)
     assert "<table>" in (tmp_path / "reports" / "report.html").read_text()
+
+
+def test_report_links_images_relative_to_its_folder(tmp_path: Path) -> None:
+    """The Markdown report links the training curves (under models/, outside reports/) and the
+    figures (inside it) by relative paths: an absolute path of the machine that wrote the
+    report broke its images once the repository moved (it did, `/work/…/curves.png`)."""
+    reports, models = tmp_path / "reports", tmp_path / "models" / "stopping"
+    (reports / "figures").mkdir(parents=True)
+    models.mkdir(parents=True)
+    png = b"\x89PNG\r\n\x1a\n"  # the bytes are only base64-embedded, never decoded
+    (models / "curves.png").write_bytes(png)
+    (reports / "figures" / "bev.png").write_bytes(png)
+    doc = report._Doc("t")
+    doc.image(models / "curves.png", reports, "curves")
+    doc.image(reports / "figures" / "bev.png", reports, "bev")
+    links = [line[line.index("(") + 1:-1] for line in doc.md if line.startswith("![")]
+    assert links == ["../models/stopping/curves.png", "figures/bev.png"]
+    assert all((reports / link).resolve().read_bytes() == png for link in links)
