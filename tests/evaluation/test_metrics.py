@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tiny_town import NAME, VERSION, X0, Y0, town_layers
+import shapely
+from tiny_town import C_LEFT, NAME, NORTH, VERSION, W_LEFT, W_RIGHT, X0, Y0, town_layers
 
 from etl.nuplan_map import load_map
 from etl.nuplan_map_writer import write_map
@@ -468,3 +469,60 @@ def test_map_adapters(town: MapIndex) -> None:
     assert np.nanmax(limits) == pytest.approx(15.6)
     inside = M.ego_in_intersection(town, into)
     assert not inside[0] and inside[int(1.5 / 0.05)]
+
+
+# ------------------------------------------- route progress (the devkit's roadblock chain)
+
+
+def _along(points, speed: float = 10.0) -> M.EgoTrajectory:
+    """Rear axle along the polyline through ``points`` (town coordinates) at ``speed``,
+    heading along it, every 0.05 s."""
+    line = shapely.LineString(points)
+    s = np.arange(0.0, line.length, speed * 0.05)
+    xy = shapely.get_coordinates(shapely.line_interpolate_point(line, s))
+    ahead = shapely.get_coordinates(shapely.line_interpolate_point(line, s + 0.5))
+    heading = np.arctan2(*(ahead - xy)[:, ::-1].T)
+    heading[-1] = heading[-2]
+    return M.EgoTrajectory.from_poses(0.05 * np.arange(len(s)), X0 + xy[:, 0], Y0 + xy[:, 1],
+                                      heading)
+
+
+def _driven_m(traj: M.EgoTrajectory) -> float:
+    return float(np.hypot(*np.diff(traj.centre_xy, axis=0).T).sum())
+
+
+def test_route_progress_ignores_a_lane_change_within_the_roadblock(town: MapIndex) -> None:
+    """A lane change inside the west road's lane group is progress along the road only: the
+    roadblock is measured on one baseline. Walking the baselines of both lanes the expert
+    touched, as this code once did, counted the right lane's 50 m and then the left's."""
+    change = [(-55.0, -5.25), (-45.0, -5.25), (-35.0, -1.75), (-25.0, -1.75)]
+    expert = _along(change)
+    chain = M.expert_roadblock_chain(town, expert)
+    assert chain is not None and chain.node.tolist() == [town.map.node_of(W_RIGHT)]
+    (progress,) = M.route_progress_m(town, expert, [expert])
+    dx = expert.centre_xy[-1, 0] - expert.centre_xy[0, 0]  # ~29.9 m along the road
+    assert progress == pytest.approx(dx, abs=0.01) and _driven_m(expert) > dx + 0.5
+    straight = _along([(-55.0, -1.75), (-25.0, -1.75)])  # an ego that stays in its lane
+    assert M.route_progress_m(town, expert, [straight])[0] == pytest.approx(
+        straight.centre_xy[-1, 0] - straight.centre_xy[0, 0], abs=0.01)
+
+
+def test_route_progress_follows_the_branch_the_expert_took(town: MapIndex) -> None:
+    """Entering the fork the centre lies in both the straight and the left connector; the
+    route keeps both until it leaves one (the devkit's candidate sets, then
+    remove_extra_lane_connectors), so the chain is the left turn only, and the expert's
+    progress is the length it drove. An ego that goes straight leaves the route: only its
+    progress up to there counts."""
+    a = np.radians(np.linspace(-90.0, 0.0, 60))  # C_LEFT's arc, centre (-10, 10), r 11.75
+    arc = np.column_stack([-10 + 11.75 * np.cos(a), 10 + 11.75 * np.sin(a)])
+    expert = _along(np.vstack([[-40.0, -1.75], arc, [1.75, 30.0]]))
+    chain = M.expert_roadblock_chain(town, expert)
+    assert chain is not None
+    assert chain.node.tolist() == [town.map.node_of(n) for n in (W_LEFT, C_LEFT, NORTH)]
+    (progress,) = M.route_progress_m(town, expert, [expert])
+    assert progress == pytest.approx(_driven_m(expert), rel=0.02)
+    half = _along([(-40.0, -1.75), (-25.0, -1.75)])
+    assert M.route_progress_m(town, expert, [half])[0] == pytest.approx(_driven_m(half), abs=0.1)
+    straight = _along([(-40.0, -1.75), (30.0, -1.75)])
+    gone = M.route_progress_m(town, expert, [straight])[0]
+    assert 30.0 <= gone < 40.0 < _driven_m(straight)  # to the junction (x = -10) and a bit in
