@@ -99,6 +99,7 @@ def run(cfg: FloraConfig) -> list[Path]:
     records = _read_json(reports / "eval_scenarios.json") or []
     doc = _Doc("FLoRA-pipeline: learned scoring rules vs expert rules and a neural critic")
     _table_ii(doc, cfg, summary)
+    _breakdown(doc, records)
     _ablations(doc, summary)
     _speed(doc, summary)
     _thetas(doc, cfg)
@@ -153,6 +154,68 @@ def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
         "own θ, written P@mK where members' θ differ (one θ-monotone predicate's atoms imply "
         "each other, so only the tightest of them stays); 'member #rules' is the median over "
         "the rule sets of the members that are not ⊥ themselves, '⊥ members' how many are.")
+
+
+# the score's parts, in nuPlan's order, and two plain numbers that explain progress
+BREAKDOWN = (
+    ("no_ego_at_fault_collisions", "no at-fault collision"),
+    ("drivable_area_compliance", "drivable area"),
+    ("driving_direction_compliance", "driving direction"),
+    ("ego_is_making_progress", "making progress"),
+    ("ego_progress_along_expert_route", "progress ratio"),
+    ("time_to_collision_within_bound", "TTC ok"),
+    ("speed_limit_compliance", "speed limit"),
+    ("ego_is_comfortable", "comfortable"),
+    ("mean_speed_mps", "mean speed m/s"),
+    ("ego_progress_m", "progress m"),
+)
+MODES = {"non_reactive": "CLS-NR", "reactive": "CLS-R", "log": "log"}
+
+
+def _breakdown(doc: _Doc, records: list[dict]) -> None:
+    """Where the scores differ: the mean of every part of nuPlan's score per scorer and mode
+    (default variant), and the parts where SLN trails ER, largest effect on the score first."""
+    from evaluation.metrics import CLS_MULTIPLIERS, CLS_WEIGHTS
+
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in records:
+        if r.get("variant") == "default" and r.get("mode") in MODES:
+            groups.setdefault((r["scorer"], r["mode"]), []).append(r)
+    if not groups:
+        return
+    doc.heading("Where the scores differ")
+    means = {g: {k: float(np.mean([r[k] for r in rs if k in r])) if any(k in r for r in rs)
+                 else None for k, _ in (("score", ""), *BREAKDOWN)}
+             for g, rs in groups.items()}
+    order = sorted(groups, key=lambda g: (list(MODES).index(g[1]),
+                                          list(SCORER_LABELS).index(g[0])
+                                          if g[0] in SCORER_LABELS else 99))
+    doc.table(["scorer", "mode", "scenarios", "score"] + [label for _, label in BREAKDOWN],
+              [[SCORER_LABELS.get(g[0], g[0]), MODES[g[1]], len(groups[g]), means[g]["score"]]
+               + [means[g][k] for k, _ in BREAKDOWN] for g in order])
+    text = ("Means over the test scenarios (1 = every scenario passes; the progress ratio is "
+            "the ego's progress over the expert's, capped at 1). A multiplier (collision, "
+            "drivable area, direction, making progress) scales the whole score; the weighted "
+            f"parts enter with weights {', '.join(f'{w:g}' for w in CLS_WEIGHTS.values())} "
+            f"of {sum(CLS_WEIGHTS.values()):g}.")
+    for mode in ("non_reactive", "reactive"):
+        sln, er = means.get(("sln", mode)), means.get(("er", mode))
+        if sln is None or er is None:
+            continue
+        # first-order effect on the mean score of each part's gap: a multiplier's gap times
+        # ER's weighted mean, a weighted part's gap times its weight share
+        weighted = sum(w * er[k] for k, w in CLS_WEIGHTS.items()) / sum(CLS_WEIGHTS.values())
+        effect = {k: (er[k] - sln[k]) * (weighted if k in CLS_MULTIPLIERS else
+                                         CLS_WEIGHTS[k] / sum(CLS_WEIGHTS.values()))
+                  for k in (*CLS_MULTIPLIERS, *CLS_WEIGHTS)}
+        label = dict(BREAKDOWN)
+        gaps = [f"{label[k]} {_fmt(sln[k])} vs {_fmt(er[k])} (≈ {_fmt(e)} of the score)"
+                for k, e in sorted(effect.items(), key=lambda kv: -kv[1]) if e > 1e-9]
+        text += (f" {MODES[mode]}: SLN {_fmt(sln['score'])} vs ER {_fmt(er['score'])}; "
+                 + (f"SLN trails on {'; '.join(gaps)}" if gaps else "SLN trails ER on no part")
+                 + f"; mean speed {_fmt(sln['mean_speed_mps'], 1)} vs "
+                 f"{_fmt(er['mean_speed_mps'], 1)} m/s.")
+    doc.para(text)
 
 
 def _ablations(doc: _Doc, summary: dict) -> None:

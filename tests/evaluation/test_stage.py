@@ -45,6 +45,9 @@ def test_evaluate_then_report(synth_dir: Path, etl_small: Path, tmp_path: Path) 
     paths = report.run(cfg)
     md = (tmp_path / "reports" / "report.md").read_text()
     assert "Table II" in md and "| all |" in md
+    # the score's parts per scorer and mode: ER in both modes and the logged expert
+    part = md[md.index("## Where the scores differ"):]
+    assert "| ER | CLS-NR |" in part and "| ER | CLS-R |" in part and "| expert | log |" in part
     assert all(p.exists() for p in paths)
     assert "<table>" in (tmp_path / "reports" / "report.html").read_text()
 
