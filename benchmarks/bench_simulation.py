@@ -81,7 +81,7 @@ def main() -> None:
         ids = log.scenes.sort("first_frame")["roadblock_ids"][0].to_list()
         scene = log_scene(log, m, f0, steps + horizon, ids, 1.0 / cfg.etl.hz)
         e = log.ego.slice(f0, 1).row(0, named=True)
-        ego = EgoState(e["x"], e["y"], e["heading"], e["v_lon"], e["a_lon"])
+        ego = EgoState(e["x"], e["y"], e["heading"], e["v_lon"], e["a_lon"], e["yaw_rate"])
         # warm-up, untimed: the map's lane and region grids are built on first use (~1.7 s
         # per map, once per process) and the compiled kernels load; a planner pays that at
         # start-up, not per re-plan

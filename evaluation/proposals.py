@@ -51,13 +51,15 @@ LIGHT_RED, LIGHT_YELLOW = LIGHT_CODES["red"], LIGHT_CODES["yellow"]  # constants
 
 @dataclass(frozen=True)
 class EgoState:
-    """The ego at the planning instant: rear-axle pose, signed speed, longitudinal accel."""
+    """The ego at the planning instant: rear-axle pose, signed speed, longitudinal accel and
+    yaw rate (the simulator's initial steering angle; the proposers do not read it)."""
 
     x: float
     y: float
     heading: float
     speed: float
     accel: float = 0.0
+    yaw_rate: float = 0.0
 
 
 @dataclass(frozen=True)

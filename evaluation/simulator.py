@@ -47,9 +47,24 @@ from features.signals import (
 WHEELBASE_M = 3.089  # Chrysler Pacifica (nuPlan's ego)
 MAX_STEER_RAD = np.pi / 3
 MAX_STEER_RATE_RADPS = 1.0
-ACCEL_LIMITS_MPS2 = (-9.0, 4.0)
-JERK_LIMIT_MPS3 = 4.0  # the longitudinal actuator's comfortable jerk limit (nuPlan: 4.13) …
-EMERGENCY_JERK_MPS3 = 30.0  # … lifted for braking harder than this:
+# … and at speed less while the wheels are near their command: the steering rate keeps the yaw
+# acceleration it causes, v·δ̇ / (L cos²δ), under this. nuPlan's yaw-acceleration bound is
+# 1.93 rad/s², but its longitudinal acceleration of the box centre adds the centre offset × the
+# yaw acceleration (the devkit's get_acceleration_shifted), so 0.7 rad/s² keeps that term at
+# ≤ 1.2 m/s², half the 2.40 bound. Further off than STEER_CATCH_UP_RAD the full rate applies
+# (the steering's emergency: at 0.7 alone one of 18 train scenarios left the drivable area)
+YAW_ACCEL_LIMIT_RPS2 = 0.7
+STEER_CATCH_UP_RAD = 0.1
+ACCEL_LIMITS_MPS2 = (-9.0, 2.0)  # braking: emergency; accelerating: below nuPlan's 2.40 bound
+# the longitudinal actuator's jerk limits. Releasing the brake and accelerating: 2.5 m/s³.
+# nuPlan's bound is 4.13, but it reads the jerk as a Savitzky–Golay derivative (window 15,
+# order 2) of a filtered acceleration, which at the series start extrapolates its fit: a
+# 4.0 m/s³ ramp from step 0 read as up to 5.8 (the ego released the log's braking in its first
+# steps and failed ego_lon_jerk at step 0 in most scenarios, measured). Building up braking:
+# 4.0 (at 2.5 one train scenario's SLN run hit a car), …
+JERK_LIMIT_MPS3 = 2.5
+BRAKE_JERK_MPS3 = 4.0
+EMERGENCY_JERK_MPS3 = 30.0  # … and lifted for braking harder than this:
 EMERGENCY_DECEL_MPS2 = 3.0
 SPEED_GAIN = 1.0  # 1/s: longitudinal tracking feedback on top of the plan's acceleration
 LOOKAHEAD_S = 0.8  # pure pursuit: look-ahead time …
@@ -107,7 +122,12 @@ def simulate(
     dt = scene.dt_s
     k_total = cfg.steps
     xs, ys, hs, vs, accs, steers = (np.zeros(k_total) for _ in range(6))
-    x, y, h, v, a, steer = ego0.x, ego0.y, ego0.heading, max(ego0.speed, 0.0), ego0.accel, 0.0
+    x, y, h, v, a = ego0.x, ego0.y, ego0.heading, max(ego0.speed, 0.0), ego0.accel
+    # the wheels as the logged yaw rate has them (a bicycle's ω = v tan δ / L); started straight
+    # mid-turn, the ego turned them at the rate limit in its first steps, a yaw-acceleration
+    # spike that nuPlan's comfort metrics read at step 0 (measured)
+    steer = (float(np.clip(np.arctan(WHEELBASE_M * ego0.yaw_rate / v), -MAX_STEER_RAD,
+                           MAX_STEER_RAD)) if v > 1.0 else 0.0)
     agents = _ReactiveAgents(scene.agents, dt) if cfg.reactive else None
     timing = {"proposals": 0.0, "signals": 0.0, "scoring": 0.0, "simulation": 0.0}
     chosen: list[int] = []
@@ -136,11 +156,17 @@ def simulate(
             timing["scoring"] += t3 - t2
         t3 = time.perf_counter()
         a_cmd, steer_cmd = _track(plan, k - plan_start, x, y, h, v)
-        steer = float(np.clip(steer + np.clip(steer_cmd - steer, -MAX_STEER_RATE_RADPS * dt,
-                                               MAX_STEER_RATE_RADPS * dt),
+        rate = MAX_STEER_RATE_RADPS
+        if v > 0.1 and abs(steer_cmd - steer) <= STEER_CATCH_UP_RAD:
+            rate = min(rate, YAW_ACCEL_LIMIT_RPS2 * WHEELBASE_M * np.cos(steer) ** 2 / v)
+        steer = float(np.clip(steer + np.clip(steer_cmd - steer, -rate * dt, rate * dt),
                               -MAX_STEER_RAD, MAX_STEER_RAD))
-        jerk = EMERGENCY_JERK_MPS3 if a_cmd < -EMERGENCY_DECEL_MPS2 else JERK_LIMIT_MPS3
-        a = float(np.clip(np.clip(a_cmd, a - jerk * dt, a + jerk * dt), *ACCEL_LIMITS_MPS2))
+        if a_cmd < -EMERGENCY_DECEL_MPS2:
+            down = up = EMERGENCY_JERK_MPS3
+        else:  # a comfortable stop: the brake released at the jerk limit ends at v = 0, a = 0
+            down, up = BRAKE_JERK_MPS3, JERK_LIMIT_MPS3
+            a_cmd = max(a_cmd, -float(np.sqrt(2.0 * JERK_LIMIT_MPS3 * max(v, 0.0))))
+        a = float(np.clip(np.clip(a_cmd, a - down * dt, a + up * dt), *ACCEL_LIMITS_MPS2))
         if v + a * dt < 0.0:  # no reversing: stop exactly
             a = -v / dt
         # kinematic bicycle about the rear axle (semi-implicit Euler)

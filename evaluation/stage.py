@@ -130,7 +130,8 @@ def load_scenario(db: Path, maps_dir: Path, start_frame: int, steps: int, dt_s: 
     ids = scenes["roadblock_ids"][k].to_list() if len(scenes) else None
     scene = log_scene(log, m, start_frame, steps, ids, dt_s)
     e0 = log.ego.slice(start_frame, 1).row(0, named=True)
-    return log, scene, EgoState(e0["x"], e0["y"], e0["heading"], e0["v_lon"], e0["a_lon"])
+    return log, scene, EgoState(e0["x"], e0["y"], e0["heading"], e0["v_lon"], e0["a_lon"],
+                                e0["yaw_rate"])
 
 
 def run_scenario(job: tuple) -> list[dict]:

@@ -223,3 +223,62 @@ def test_reactive_agents_brake_for_the_ego_where_log_replay_would_hit_it(index) 
     assert r.agents.x[-1, 0] - X0 < -60.0 + 12.0 * (steps - 1) * DT - 5.0  # it was held back
     replay = simulate(scene, ego_at(-45.0, 3.0), Slow(), SimConfig(steps=steps), None)
     assert (replay.agents.x[:, 0] - X0 + 2.25 > replay.x - X0 - 1.127).any()  # the log hits
+
+
+def test_closed_loop_releases_the_brake_within_nuplans_comfort_bounds(index) -> None:
+    """nuPlan reads the jerk as a Savitzky–Golay derivative that overshoots a kink in the
+    acceleration, most at the first step: with the actuator at 4 m/s³ an ego that starts
+    braking at -1.4 m/s² and releases the brake reads 4.11 m/s³ at step 0, at the edge of the
+    4.13 bound (and past it once steering adds to it). Now it reads under 3/4 of the bound,
+    and every comfort check passes."""
+    from evaluation import metrics as M
+
+    class CentreFastest:  # the centred proposal that gets furthest (no weaving between plans)
+        def score(self, signals: np.ndarray) -> np.ndarray:
+            last = signals[:, -1]
+            return last[:, SIGNAL_INDEX["progress"]] - 100 * np.abs(
+                last[:, SIGNAL_INDEX["lane_offset"]])
+
+    start = EgoState(X0 - 58.0, Y0 + LEFT_Y, 0.0, 8.0, -1.4)
+    r = simulate(Scene(index, AgentTracks.empty(80 + T), DT), start, CentreFastest(),
+                 SimConfig(steps=80), None)
+    assert r.accel[0] == -1.4 and r.accel[-1] > 0.0  # released, then accelerated
+    ego = M.trajectory_of(r.as_plans(), DT)
+    assert np.abs(M.lon_jerk(ego)).max() <= 0.75 * M.MAX_ABS_LON_JERK_MPS3
+    assert M.comfort_checks(ego) == dict.fromkeys(M.comfort_checks(ego), True)
+
+
+def test_closed_loop_stops_within_nuplans_comfort_bounds(index) -> None:
+    """Stopping at 8 m/s behind a stopped car 38 m ahead: with the old controller (4 m/s³,
+    steering at up to 1 rad/s whatever the speed) nuPlan read a longitudinal jerk of 13.4
+    m/s³, most of it the yaw acceleration its box-centre shift adds; now the actuator stays
+    within its 4 m/s³ braking and 2.5 m/s³ release (no emergency), releases the brake as it
+    slows (|a| ≤ √(2 J v)), and the read jerk is under 0.9 of the bound."""
+    from evaluation import metrics as M
+    from evaluation.simulator import BRAKE_JERK_MPS3, JERK_LIMIT_MPS3
+
+    steps = 200
+    lead = car(np.full(steps + T, -20.0), np.full(steps + T, LEFT_Y))
+    r = simulate(Scene(index, lead, DT), ego_at(-58.0, 8.0), ExpertRules(),
+                 SimConfig(steps=steps), None)
+    assert (r.x - X0 + EGO_FRONT_M < -20.0 - 2.25).all() and r.speed[-1] < 0.05
+    jerk = np.diff(r.accel) / DT
+    assert jerk.min() >= -BRAKE_JERK_MPS3 - 1e-9 and jerk.max() <= JERK_LIMIT_MPS3 + 1e-9
+    assert (np.abs(r.accel) <= np.sqrt(2 * JERK_LIMIT_MPS3 * r.speed) + 1e-9).all()
+    ego = M.trajectory_of(r.as_plans(), DT)
+    assert np.abs(M.lon_jerk(ego)).max() <= 0.9 * M.MAX_ABS_LON_JERK_MPS3
+
+
+def test_closed_loop_starts_with_the_wheels_of_the_logged_yaw_rate(index) -> None:
+    """On the left-turn connector (radius 11.75 m) at 5 m/s, ω = v / R: the wheels start at
+    atan(L / R), not straight (straight wheels mid-turn turned at the rate limit in the first
+    steps, a yaw-acceleration spike)."""
+    from evaluation.simulator import WHEELBASE_M
+
+    r_turn, v = 11.75, 5.0
+    a = np.radians(-60.0)  # a third of the way round the arc centred on (-10, 10)
+    start = EgoState(X0 - 10 + r_turn * np.cos(a), Y0 + 10 + r_turn * np.sin(a), a + np.pi / 2,
+                     v, 0.0, v / r_turn)
+    r = simulate(Scene(index, AgentTracks.empty(4 + T), DT), start, ExpertRules(),
+                 SimConfig(steps=4), None)
+    assert r.steer[0] == pytest.approx(np.arctan(WHEELBASE_M / r_turn))
