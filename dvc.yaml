@@ -4,13 +4,14 @@ stages:
   synth:
     cmd: python -m pipeline synth
     deps:
-      - etl/synth.py
-      - etl/synth_map.py
-      - etl/synth_traffic.py
-      - etl/synth_tags.py
-      - etl/nuplan_db_writer.py
-      - etl/nuplan_map_writer.py
-      - etl/schema.py
+      - common/atomic.py
+      - etl/nuplan/db_writer.py
+      - etl/nuplan/map_writer.py
+      - etl/nuplan/schema.py
+      - etl/synth/network.py
+      - etl/synth/stage.py
+      - etl/synth/tags.py
+      - etl/synth/traffic.py
     params:
       - synth
     outs:
@@ -22,16 +23,19 @@ stages:
     deps:
       - data/synth/logs
       - data/synth/maps
-      - etl/nuplan_db.py
-      - etl/nuplan_map.py
+      - common/atomic.py
+      - common/pool.py
+      - etl/nuplan/db.py
+      - etl/nuplan/maps.py
+      - etl/nuplan/schema.py
       - etl/scenarios.py
       - features/catalogue.py
-      - features/geometry.py
-      - features/signals.py
+      - features/etl.py
+      - features/geometry/__init__.py
+      - features/predicates/__init__.py
       - features/scenes.py
+      - features/signals.py
       - features/tensors.py
-      - features/predicates.py
-      - etl/schema.py
     params:
       - etl
       - scenarios
@@ -42,18 +46,21 @@ stages:
     deps:
       - data/synth/logs
       - data/synth/maps
-      - etl/nuplan_db.py
-      - etl/nuplan_map.py
+      - common/atomic.py
+      - common/pool.py
+      - etl/nuplan/db.py
+      - etl/nuplan/maps.py
+      - etl/nuplan/schema.py
       - etl/scenarios.py
       - features/catalogue.py
-      - features/tensors.py
-      - features/perturbations.py
+      - features/etl.py
+      - features/geometry/__init__.py
       - features/negatives.py
-      - features/signals.py
-      - features/geometry.py
+      - features/perturbations.py
+      - features/predicates/__init__.py
       - features/scenes.py
-      - etl/schema.py
-      - features/predicates.py
+      - features/signals.py
+      - features/tensors.py
     params:
       - etl
       - scenarios
@@ -66,19 +73,13 @@ stages:
       deps:
         - data/predicates
         - data/negatives
-        - training/sln.py
-        - training/train.py
-        - features/predicates.py
-        - etl/nuplan_db.py
-        - etl/nuplan_map.py
-        - etl/scenarios.py
-        - etl/schema.py
         - features/catalogue.py
-        - features/geometry.py
-        - features/scenes.py
-        - features/signals.py
+        - features/predicates/__init__.py
         - features/tensors.py
         - training/auroc.py
+        - training/checkpoint.py
+        - training/sln.py
+        - training/train.py
       params:
         - training
         - predicates
@@ -98,23 +99,15 @@ stages:
         - data/predicates
         - export/graph.py
         - export/onnx.py
-        - export/rules.py
-        - export/rules.schema.json
+        - export/rules/__init__.py
+        - export/session.py
         - export/stage.py
-        - features/predicates.py
-        - etl/nuplan_db.py
-        - etl/nuplan_map.py
-        - etl/scenarios.py
-        - etl/schema.py
-        - export/scorer.py
         - features/catalogue.py
-        - features/geometry.py
-        - features/scenes.py
-        - features/signals.py
+        - features/predicates/__init__.py
         - features/tensors.py
-        - training/auroc.py
+        - training/checkpoint.py
         - training/sln.py
-        - training/train.py
+        - export/rules/rules.schema.json
       outs:
         - models/${item}/scorer.onnx
         - models/${item}/predicates.onnx
@@ -129,19 +122,12 @@ stages:
       deps:
         - data/predicates
         - data/negatives
-        - evaluation/critic.py
+        - common/atomic.py
+        - evaluation/baselines/critic.py
+        - evaluation/baselines/critic_training.py
         - export/graph.py
-        - etl/nuplan_db.py
-        - etl/nuplan_map.py
-        - etl/scenarios.py
-        - etl/schema.py
-        - export/rules.py
-        - export/scorer.py
+        - export/session.py
         - features/catalogue.py
-        - features/geometry.py
-        - features/predicates.py
-        - features/scenes.py
-        - features/signals.py
         - features/tensors.py
         - training/auroc.py
       params:
@@ -158,29 +144,30 @@ stages:
       - data/synth/maps
       - data/predicates
       - models
-      - evaluation/proposals.py
-      - evaluation/simulator.py
-      - evaluation/metrics.py
+      - common/atomic.py
+      - common/pool.py
+      - etl/nuplan/db.py
+      - etl/nuplan/maps.py
+      - etl/nuplan/schema.py
+      - evaluation/baselines/critic.py
+      - evaluation/baselines/expert_rules.py
+      - evaluation/metrics/__init__.py
+      - evaluation/planning/proposals.py
+      - evaluation/planning/simulator.py
       - evaluation/scorers.py
       - evaluation/stage.py
-      - evaluation/critic.py
-      - export/scorer.py
       - export/graph.py
       - export/onnx.py
-      - features/signals.py
-      - features/geometry.py
-      - etl/nuplan_db.py
-      - etl/nuplan_map.py
-      - etl/scenarios.py
-      - etl/schema.py
-      - export/rules.py
+      - export/rules/__init__.py
+      - export/scorer.py
+      - export/session.py
       - features/catalogue.py
-      - features/predicates.py
+      - features/geometry/__init__.py
+      - features/predicates/__init__.py
       - features/scenes.py
-      - features/tensors.py
-      - training/auroc.py
+      - features/signals.py
+      - training/checkpoint.py
       - training/sln.py
-      - training/train.py
     params:
       - evaluation
       - etl
@@ -197,30 +184,31 @@ stages:
       - models
       - metrics/train
       - metrics/critic
+      - common/atomic.py
+      - common/pool.py
+      - etl/nuplan/db.py
+      - etl/nuplan/maps.py
+      - etl/nuplan/schema.py
+      - evaluation/baselines/critic.py
+      - evaluation/baselines/expert_rules.py
+      - evaluation/metrics/__init__.py
+      - evaluation/planning/proposals.py
+      - evaluation/planning/simulator.py
       - evaluation/report.py
-      - export/scorer.py
-      - etl/nuplan_db.py
-      - etl/nuplan_map.py
-      - etl/scenarios.py
-      - etl/schema.py
-      - evaluation/critic.py
-      - evaluation/metrics.py
-      - evaluation/proposals.py
       - evaluation/scorers.py
-      - evaluation/simulator.py
       - evaluation/stage.py
       - export/graph.py
       - export/onnx.py
-      - export/rules.py
+      - export/rules/__init__.py
+      - export/scorer.py
+      - export/session.py
       - features/catalogue.py
-      - features/geometry.py
-      - features/predicates.py
+      - features/geometry/__init__.py
+      - features/predicates/__init__.py
       - features/scenes.py
       - features/signals.py
-      - features/tensors.py
-      - training/auroc.py
+      - training/checkpoint.py
       - training/sln.py
-      - training/train.py
     params:
       - evaluation
     outs:

@@ -27,8 +27,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from etl.nuplan_map import NuPlanMap, load_map  # noqa: E402
-from etl.synth import write_maps  # noqa: E402
+from etl.nuplan.maps import NuPlanMap, load_map  # noqa: E402
+from etl.synth.stage import write_maps  # noqa: E402
 from features.geometry import LOCATE_RADIUS_M, REGION_CAPS_M, MapIndex  # noqa: E402
 
 REGIONS = ("drivable", "intersections", "crosswalks", "carpark_areas")

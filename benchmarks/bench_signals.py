@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from etl.nuplan_db import read_log
-from etl.nuplan_map import load_map
+from common.config import FloraConfig, load_config
+from etl.nuplan.db import read_log
+from etl.nuplan.maps import load_map
+from features.etl import run as etl_run
 from features.scenes import ego_plan, log_scene
 from features.signals import Plans, footprint_corners, signals_for
-from features.tensors import run as etl_run
-from pipeline.config import FloraConfig, load_config
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -21,13 +21,14 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from etl.nuplan_db import read_log
-from etl.nuplan_map import load_map
-from evaluation.proposals import EgoState
-from evaluation.scorers import ExpertRules, SlnScorer, make_scorer
-from evaluation.simulator import SimConfig, simulate
+from common.config import load_config
+from etl.nuplan.db import read_log
+from etl.nuplan.maps import load_map
+from evaluation.baselines.expert_rules import ExpertRules
+from evaluation.planning.proposals import EgoState
+from evaluation.planning.simulator import SimConfig, simulate
+from evaluation.scorers import SlnScorer, make_scorer
 from features.scenes import log_scene
-from pipeline.config import load_config
 
 
 def _sln_dir(cfg, typ: str) -> Path:

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import polars as pl
 
-from etl.nuplan_db import NuPlanLog
-from pipeline.config import ScenariosConfig
+from common.config import ScenariosConfig
+from etl.nuplan.db import NuPlanLog
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.config import FloraConfig
+from common.config import FloraConfig
 
 logger = logging.getLogger(__name__)
 
@@ -88,7 +88,7 @@ def _read_json(path: Path) -> dict | list | None:
 
 def run(cfg: FloraConfig) -> list[Path]:
     """Write <reports>/report.md, report.html and figures/; returns their paths."""
-    from features.tensors import _write_atomic
+    from common.atomic import write_atomic
 
     reports = cfg.path("reports")
     figures = reports / "figures"
@@ -107,8 +107,8 @@ def run(cfg: FloraConfig) -> list[Path]:
     for path, caption in _bird_eye_plots(cfg, records, figures):
         doc.image(path, reports, caption)
     md, page = reports / "report.md", reports / "report.html"
-    _write_atomic(md, lambda p: Path(p).write_text("\n".join(doc.md)))
-    _write_atomic(page, lambda p: Path(p).write_text(doc.render_html()))
+    write_atomic(md, lambda p: Path(p).write_text("\n".join(doc.md)))
+    write_atomic(page, lambda p: Path(p).write_text(doc.render_html()))
     return [page, md]
 
 
@@ -294,7 +294,7 @@ def _bird_eye_plots(cfg: FloraConfig, records: list[dict], figures: Path
     import matplotlib.pyplot as plt
 
     from evaluation.metrics import box_corners
-    from evaluation.proposals import pdm_proposals
+    from evaluation.planning.proposals import pdm_proposals
     from evaluation.scorers import SlnScorer
     from evaluation.stage import load_scenario
     from features.signals import Plans, footprint_corners, signals_for

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from pipeline.config import FloraConfig
+from common.config import FloraConfig
 
 logger = logging.getLogger(__name__)
 
@@ -68,7 +68,7 @@ def pick_scenarios(cfg: FloraConfig, data_dir: Path, logs_dir: Path) -> pl.DataF
 
 
 def _log_frames(logs_dir: Path, names: list[str]) -> dict[str, int]:
-    from etl.nuplan_db import read_log_meta
+    from etl.nuplan.db import read_log_meta
 
     out = {}
     for name in names:
@@ -95,7 +95,7 @@ def variants(cfg: FloraConfig) -> dict[str, dict]:
 
 
 def _sim_config(cfg: FloraConfig, overrides: dict | None = None):
-    from evaluation.simulator import SimConfig
+    from evaluation.planning.simulator import SimConfig
 
     e = cfg.evaluation
     o = {"num_proposals": e.num_proposals, "replan_hz": e.replan_hz, "proposer": e.proposer,
@@ -117,9 +117,9 @@ def _sim_config(cfg: FloraConfig, overrides: dict | None = None):
 def load_scenario(db: Path, maps_dir: Path, start_frame: int, steps: int, dt_s: float):
     """(log, scene of ``steps`` frames from ``start_frame`` with its scene's route, the ego's
     state at the start) of one logged scenario."""
-    from etl.nuplan_db import read_log
-    from etl.nuplan_map import load_map
-    from evaluation.proposals import EgoState
+    from etl.nuplan.db import read_log
+    from etl.nuplan.maps import load_map
+    from evaluation.planning.proposals import EgoState
     from features.scenes import log_scene
 
     log = read_log(db)
@@ -140,8 +140,8 @@ def run_scenario(job: tuple) -> list[dict]:
     from dataclasses import replace
 
     from evaluation.metrics import scenario_metrics, trajectory_of
+    from evaluation.planning.simulator import simulate
     from evaluation.scorers import make_scorer
-    from evaluation.simulator import simulate
     from features.scenes import ego_plan
 
     cfg_json, row, logs_dir, maps_dir, models_dir, ablate = job
@@ -201,7 +201,8 @@ def run_scenario(job: tuple) -> list[dict]:
 
 def run(cfg: FloraConfig, *, progress: bool = True) -> dict:
     """The stage: pick scenarios, simulate (spawn pool), write metrics/eval.json."""
-    from features.tensors import _write_json, map_logs
+    from common.atomic import write_json
+    from common.pool import map_jobs
 
     e = cfg.evaluation
     data_dir, logs_dir = cfg.path("predicates"), cfg.path("logs")
@@ -213,13 +214,13 @@ def run(cfg: FloraConfig, *, progress: bool = True) -> dict:
     jobs = [(cfg_json, row, str(logs_dir), str(cfg.path("maps")), str(cfg.path("models")),
              bool(row["ablate"])) for row in first_per_type.iter_rows(named=True)]
     started = time.perf_counter()
-    records = [r for rs in map_logs(run_scenario, jobs, e.workers, "evaluate scenarios",
-                                    progress) for r in rs]
+    records = [r for rs in map_jobs(run_scenario, jobs, e.workers, "evaluate scenarios",
+                                    progress, unit="scenario") for r in rs]
     records.sort(key=lambda r: (r["scenario_id"], r["scorer"], r["mode"], r["variant"]))
     summary = summarise(cfg, records)
     summary["wall_s"] = time.perf_counter() - started
-    _write_json(cfg.path("metrics") / "eval.json", summary)
-    _write_json(cfg.path("reports") / "eval_scenarios.json", records)
+    write_json(cfg.path("metrics") / "eval.json", summary)
+    write_json(cfg.path("reports") / "eval_scenarios.json", records)
     return summary
 
 

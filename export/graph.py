@@ -1,6 +1,6 @@
 """ONNX helpers shared by the SLN export (`export.onnx`) and the neural critic
-(`evaluation.critic`): graphs written node by node, atomic saves, metadata, sessions, the
-parity check's random inputs.
+(`evaluation.baselines.critic_training`): graphs written node by node, atomic saves, metadata,
+the parity check's random inputs.
 
 A module of its own so that the critic's DVC stage depends on this file and not on
 export/onnx.py: a change to the SLN's graphs no longer retrains the critics (whose 2-thread
@@ -85,7 +85,7 @@ def set_metadata(path: Path, meta: dict[str, str]) -> None:
 
 def session(path: Path | bytes, threads: int = 1):
     """An onnxruntime session with ``threads`` intra-op threads (`export.scorer.onnx_session`)."""
-    from export.scorer import onnx_session
+    from export.session import onnx_session
 
     return onnx_session(path, threads)
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.config import FloraConfig
+from common.config import FloraConfig
 
 logger = logging.getLogger(__name__)
 
@@ -39,8 +39,8 @@ def _log_to_mlflow(
     from mlflow.models import ModelSignature
     from mlflow.types import Schema, TensorSpec
 
+    from common.tracking import mlflow_client
     from features.catalogue import NUM_SIGNALS
-    from pipeline.tracking import mlflow_client
 
     mlflow = mlflow_client(cfg)
     steps = cfg.etl.window_steps
@@ -96,7 +96,7 @@ def run(
     from export import onnx as onnx_export
     from export import rules as rules_mod
     from features.tensors import read_windows
-    from training.train import load_checkpoint
+    from training.checkpoint import load_checkpoint
 
     model_dir = Path(model_dir or cfg.path("models") / scenario_type)
     data_dir = Path(data_dir or cfg.path("predicates"))

@@ -1,4 +1,4 @@
-"""`flora negatives`: perturbed versions of the demonstrated windows, as predicate tensors.
+"""`flora negatives` (stage): perturbed versions of the demonstrated windows, as predicate tensors.
 
 For every val/test window all perturbation kinds (`features.perturbations.KINDS`) and for every
 train window one kind (round robin) are scored through the same `signals_for` in the same
@@ -7,7 +7,7 @@ perturbed plans, logged during training) and the training negatives of the neura
 baseline. A perturbation that barely changes the plan (e.g. braking while standing) is dropped.
 
 Layout: ``<out>/scenario_type=<type>/part-<log>.parquet`` with the columns of
-`features.tensors.parquet_schema` plus ``perturbation``; ``window_id`` is the demonstration's.
+`features.tensors.negatives_schema`; ``window_id`` is the demonstration's.
 """
 
 from __future__ import annotations
@@ -17,34 +17,25 @@ import logging
 from pathlib import Path
 
 import numpy as np
-import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from etl.errors import FloraInputError
-from etl.nuplan_db import read_log
-from etl.nuplan_map import load_map
+from common.atomic import write_atomic, write_json
+from common.config import FloraConfig
+from common.errors import FloraInputError
+from common.pool import map_jobs
+from etl.nuplan.db import read_log
+from etl.nuplan.maps import load_map
 from etl.scenarios import window_starts
+from features.etl import log_fingerprint, log_jobs
 from features.perturbations import KINDS, perturb
 from features.scenes import ego_plan, log_scene
 from features.signals import Plans, signals_for
-from features.tensors import (
-    _fingerprint,
-    _write_atomic,
-    _write_json,
-    log_jobs,
-    map_logs,
-    parquet_schema,
-)
-from pipeline.config import FloraConfig
+from features.tensors import negatives_schema
 
 logger = logging.getLogger(__name__)
 
 MIN_CHANGE_M = 0.5  # a perturbed plan must leave the demonstrated one by this much
-
-
-def negatives_schema(window_steps: int) -> pa.Schema:
-    return parquet_schema(window_steps).append(pa.field("perturbation", pa.string()))
 
 
 def _slice(plan: Plans, first: int, steps: int) -> Plans:
@@ -139,7 +130,7 @@ def _process(args: tuple) -> tuple[str, dict[str, int], str | None]:
     cfg = FloraConfig.model_validate_json(cfg_json)
     db, out_dir = Path(db), Path(out_dir)
     marker = out_dir / "_logs" / f"{db.stem}.json"
-    fp = _fingerprint(db, cfg, Path(maps_dir))
+    fp = log_fingerprint(db, cfg, Path(maps_dir))
     if marker.exists() and json.loads(marker.read_text()).get("fingerprint") == fp:
         return db.stem, json.loads(marker.read_text())["counts"], None
     try:
@@ -151,12 +142,12 @@ def _process(args: tuple) -> tuple[str, dict[str, int], str | None]:
         if part.parent.name.split("=", 1)[1] not in tables:
             part.unlink()
     for typ, table in tables.items():
-        _write_atomic(
+        write_atomic(
             out_dir / f"scenario_type={typ}" / f"part-{db.stem}.parquet",
             lambda p, t=table: pq.write_table(t, p, compression="zstd"),
         )
     counts = {t: tb.num_rows for t, tb in tables.items()}
-    _write_json(marker, {"fingerprint": fp, "counts": counts, "split": split})
+    write_json(marker, {"fingerprint": fp, "counts": counts, "split": split})
     return db.stem, counts, None
 
 
@@ -172,7 +163,7 @@ def run(
     """Write the perturbed windows of every log; returns a summary (also written as JSON)."""
     out_dir = Path(out_dir or cfg.path("negatives"))
     dbs, splits, jobs = log_jobs(cfg, logs_dir, maps_dir, out_dir)
-    results = map_logs(_process, jobs, workers or cfg.etl.workers, "negatives", progress)
+    results = map_jobs(_process, jobs, workers or cfg.etl.workers, "negatives", progress)
     current = {d.stem for d in dbs}
     for part in out_dir.glob("scenario_type=*/part-*.parquet"):
         if part.stem[len("part-") :] not in current:
@@ -187,14 +178,6 @@ def run(
         "counts": {t: dict(sorted(v.items())) for t, v in sorted(counts.items())},
         "skipped_logs": {n: r for n, _, r in sorted(results) if r},
     }
-    _write_json(out_dir / "summary.json", summary)
+    write_json(out_dir / "summary.json", summary)
     return summary
 
-
-def read_negatives(
-    out_dir: Path, scenario_type: str, split: str | None = None
-) -> tuple[np.ndarray, pl.DataFrame]:
-    """Signals [W, T, S] and metadata (incl. ``perturbation``) of one type's negatives."""
-    from features.tensors import read_windows
-
-    return read_windows(out_dir, scenario_type, split)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
-from etl.nuplan_db import NuPlanLog
-from etl.nuplan_map import NuPlanMap
+from etl.nuplan.db import NuPlanLog
+from etl.nuplan.maps import NuPlanMap
 from features.geometry import MapIndex
 from features.signals import CATEGORY_CODES, LIGHT_CODES, NO_LIGHT, AgentTracks, Plans, Scene
 

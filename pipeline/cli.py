@@ -16,8 +16,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from pipeline.allocator import retain_freed_memory
-from pipeline.config import ConfigError, FloraConfig, load_config
+from common.allocator import retain_freed_memory
+from common.config import ConfigError, FloraConfig, load_config
 
 app = typer.Typer(
     name="flora",
@@ -81,7 +81,7 @@ def synth(
     overrides: SetOpt = None,
 ) -> None:
     """Write synthetic nuPlan-format logs (*.db) and GeoPackage maps: the embedded default data."""
-    from etl import synth as synth_mod
+    from etl.synth import stage as synth_mod
 
     cfg = _config(
         params,
@@ -145,11 +145,11 @@ def etl(
     overrides: SetOpt = None,
 ) -> None:
     """Cut scenario windows from nuPlan logs and write Parquet predicate tensors + manifest.json."""
-    from features import tensors
+    from features import etl as etl_stage
 
     cfg = _config(params, overrides)
     try:
-        manifest = tensors.run(cfg, logs_dir=logs, maps_dir=maps, out_dir=out, workers=workers)
+        manifest = etl_stage.run(cfg, logs_dir=logs, maps_dir=maps, out_dir=out, workers=workers)
     except (FileNotFoundError, ValueError) as exc:
         err_console.print(f"[red]error:[/red] {escape(str(exc))}")
         raise typer.Exit(2) from exc
@@ -250,7 +250,7 @@ def compare(
     overrides: SetOpt = None,
 ) -> None:
     """Training runs from MLflow as a table: type, α, β, epochs, val score, trivial, AUROC."""
-    from pipeline.tracking import mlflow_client
+    from common.tracking import mlflow_client
 
     cfg = _config(params, overrides)
     mlflow = mlflow_client(cfg)
@@ -360,7 +360,7 @@ def critic(
 ) -> None:
     """Train the neural-critic baseline (NC, a re-creation) of one type: models/<type>/critic.onnx
     and metrics/critic/<type>.json."""
-    from evaluation import critic as critic_mod
+    from evaluation.baselines import critic_training as critic_mod
 
     cfg = _config(params, overrides)
     try:
@@ -522,8 +522,8 @@ def logs_info(
 
     With several logs, a bad one is reported and skipped; the exit code is 1 if any failed.
     """
-    from etl.errors import FloraInputError
-    from etl.nuplan_db import read_log, summarize  # lazy: keeps `flora --help` fast
+    from common.errors import FloraInputError
+    from etl.nuplan.db import read_log, summarize  # lazy: keeps `flora --help` fast
 
     infos, failed = [], 0
     for db in dbs:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from etl.synth import run as synth_run
+from etl.synth.stage import run as synth_run
 
 SYNTH_MAPS = ["us-nv-las-vegas-strip", "us-pa-pittsburgh-hazelwood"]
 
@@ -23,8 +23,8 @@ def synth_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def etl_small(synth_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Predicate tensors and negatives of the session's synthetic logs (stride 8)."""
-    from features import negatives, tensors
-    from pipeline.config import load_config
+    from common.config import load_config
+    from features import etl, negatives
 
     cfg = load_config(Path(__file__).resolve().parents[1] / "params.yaml", {"etl.stride": 8})
     out = tmp_path_factory.mktemp("etl")
@@ -34,7 +34,7 @@ def etl_small(synth_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
         "workers": 2,
         "progress": False,
     }
-    tensors.run(cfg, out_dir=out / "pred", **kw)
+    etl.run(cfg, out_dir=out / "pred", **kw)
     negatives.run(cfg, out_dir=out / "neg", **kw)
     return out
 

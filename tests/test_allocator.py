@@ -7,7 +7,7 @@ import resource
 
 import pytest
 
-from pipeline.allocator import retain_freed_memory
+from common.allocator import retain_freed_memory
 
 
 def _faults() -> int:

@@ -46,8 +46,9 @@ def test_export_of_a_model_dir_keeps_its_metrics_out_of_the_pipeline(tmp_path: P
     pipeline's metrics (paths.metrics, what DVC tracks) stay untouched."""
     import torch
 
-    from pipeline.config import load_config
-    from training.train import build_model, save_checkpoint
+    from common.config import load_config
+    from training.checkpoint import save_checkpoint
+    from training.train import build_model
 
     root = Path(__file__).resolve().parents[1]
     names = ["InDrivable", "SafeTTC", "LeadClose"]

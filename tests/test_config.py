@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.config import ConfigError, TrainingConfig, load_config
+from common.config import ConfigError, TrainingConfig, load_config
 
 PARAMS = Path(__file__).resolve().parents[1] / "params.yaml"
 

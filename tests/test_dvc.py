@@ -5,61 +5,30 @@ import is stale. Without this, an edit of e.g. `features/tensors.py` (read by `t
 
 from __future__ import annotations
 
-import ast
-from pathlib import Path
-
 import pytest
 import yaml
+from code_graph import ROOT, code_of
 
-ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = {"etl", "features", "training", "export", "evaluation", "pipeline"}
 # what each stage's command runs (`python -m pipeline <stage>` → pipeline/cli.py → this module)
 ENTRY = {
-    "synth": "etl.synth",
-    "etl": "features.tensors",
+    "synth": "etl.synth.stage",
+    "etl": "features.etl",
     "negatives": "features.negatives",
     "train": "training.train",
     "export": "export.stage",
-    "critic": "evaluation.critic",
+    "critic": "evaluation.baselines.critic_training",
     "evaluate": "evaluation.stage",
     "report": "evaluation.report",
 }
 # imported everywhere and not code whose change alters an output: the config is tracked
 # through each stage's `params`, the tracking module only talks to MLflow, errors.py holds
 # exception classes (messages)
-NOT_DEPS = {"pipeline/config.py", "pipeline/tracking.py", "etl/errors.py"}
+NOT_DEPS = {"common/config.py", "common/tracking.py", "common/errors.py"}
 
 
-def _file(module: str) -> Path | None:
-    for p in (ROOT / f"{module.replace('.', '/')}.py",
-              ROOT / module.replace(".", "/") / "__init__.py"):
-        if p.exists():
-            return p
-    return None
-
-
-def _imports(path: Path) -> set[str]:
-    """The repo modules ``path`` imports anywhere in its body (functions included)."""
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            found.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            found.add(node.module)
-            found.update(f"{node.module}.{a.name}" for a in node.names)  # `from pkg import mod`
-    return {m for m in found if m.split(".")[0] in PACKAGES and _file(m)}
-
-
-def code_of(entry: str) -> set[str]:
-    """Repo-relative paths of every module ``entry`` imports, transitively."""
-    seen, todo = set(), [entry]
-    while todo:
-        m = todo.pop()
-        if m not in seen:
-            seen.add(m)
-            todo.extend(_imports(_file(m)))
-    paths = {str(_file(m).relative_to(ROOT)) for m in seen}
-    return {p for p in paths if not p.endswith("__init__.py")} - NOT_DEPS
+def code_deps(entry: str) -> set[str]:
+    """What a stage's dvc.yaml entry must list as code: everything it imports, less NOT_DEPS."""
+    return code_of(entry) - NOT_DEPS
 
 
 def _declared(stage: dict) -> set[str]:
@@ -77,7 +46,7 @@ def test_every_stage_has_an_entry_module() -> None:
 @pytest.mark.parametrize("stage", sorted(ENTRY))
 def test_stage_deps_are_exactly_the_code_it_imports(stage: str) -> None:
     declared = {d for d in _declared(STAGES[stage]) if d.endswith(".py")}
-    code = code_of(ENTRY[stage])
+    code = code_deps(ENTRY[stage])
     missing, stale = sorted(code - declared), sorted(declared - code)
     assert not missing, f"dvc.yaml stage {stage!r} misses deps {missing}"
     assert not stale, f"dvc.yaml stage {stage!r} lists stale deps {stale}"
@@ -87,5 +56,22 @@ def test_the_critic_does_not_depend_on_the_sln_code() -> None:
     """Retraining a critic moves NC's scores a little (not bit-reproducible on 2 threads), so
     SLN edits must not retrain them: the shared pieces live in modules of their own
     (`export.graph`, `training.auroc`)."""
-    code = code_of("evaluation.critic")
+    code = code_deps("evaluation.baselines.critic_training")
     assert not code & {"export/onnx.py", "training/sln.py", "training/train.py"}
+
+
+def test_the_tensor_readers_do_not_depend_on_the_etl_code() -> None:
+    """train, export and critic read the Parquet tensors only: an edit of the log readers, the
+    geometry or the signals re-runs etl and negatives (and evaluate, report, which simulate),
+    not them. The reader module itself imports only the signal catalogue."""
+    assert code_deps("features.tensors") == {"features/tensors.py", "features/catalogue.py"}
+    shared = ("features/tensors.py", "features/catalogue.py", "features/predicates")
+    etl_code = {p for p in code_deps(ENTRY["etl"])
+                if p.startswith(("etl/", "features/")) and not p.startswith(shared)}
+    assert {"etl/nuplan/db.py", "features/signals.py", "features/scenes.py"} <= etl_code
+    for stage in ("train", "export", "critic"):
+        assert not code_deps(ENTRY[stage]) & etl_code, stage
+    geometry = {p for p in code_deps(ENTRY["etl"]) if p.startswith("features/geometry")}
+    assert geometry
+    assert {s for s in ENTRY if code_deps(ENTRY[s]) & geometry} == {
+        "etl", "negatives", "evaluate", "report"}

@@ -12,7 +12,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon, box
 
-from etl.schema import INTERSECTION_TYPES, STOP_POLYGON_TYPES, TURN_TYPES
+from etl.nuplan.schema import INTERSECTION_TYPES, STOP_POLYGON_TYPES, TURN_TYPES
 
 X0, Y0 = 664_000.0, 3_997_000.0  # UTM 11N (Las Vegas), metres
 NAME, VERSION = "us-nv-test-town", "1.0.0"

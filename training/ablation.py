@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pipeline.config import FloraConfig
+from common.config import FloraConfig
 from training.train import load_data, select_device, train
 
 ALPHAS = (0.0, 1e-7, 1e-6, 1e-5, 1e-4)
@@ -46,7 +46,7 @@ def run(
     """Train every grid point × seed; returns the rows (also written to out_dir)."""
     from tqdm import tqdm
 
-    from pipeline.tracking import git_commit, mlflow_client
+    from common.tracking import git_commit, mlflow_client
 
     out_dir = Path(out_dir or cfg.path("reports"))
     torch.set_num_threads(cfg.training.threads)

@@ -24,17 +24,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from common.config import FloraConfig
 from features.catalogue import SIGNAL_NAMES
 from features.predicates import PredicateLayer, predicate_names
 from features.tensors import read_windows
-from pipeline.config import FloraConfig
 from training.auroc import auroc
+from training.checkpoint import save_checkpoint
 from training.sln import ScoringLogicNetwork
 
 logger = logging.getLogger(__name__)
-
-CHECKPOINT_VERSION = 1
-
 
 def select_device(preference: str) -> torch.device:
     if preference == "cuda" and not torch.cuda.is_available():
@@ -275,53 +273,6 @@ def _better(key: tuple[float, float], than: tuple[float, float], tol: float = 1e
     return abs(key[0] - than[0]) <= tol and key[1] > than[1] + tol
 
 
-def save_checkpoint(
-    path: Path,
-    model: ScoringLogicNetwork,
-    cfg: FloraConfig,
-    scenario_type: str,
-    names: list[str],
-    run_id: str | None,
-) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(
-        {
-            "version": CHECKPOINT_VERSION,
-            "scenario_type": scenario_type,
-            "predicates": names,
-            "signals": list(SIGNAL_NAMES),
-            "training": cfg.training.model_dump(),
-            "window_steps": cfg.etl.window_steps,
-            "hz": cfg.etl.hz,
-            "run_id": run_id,
-            "state_dict": {k: v.cpu() for k, v in model.state_dict().items()},
-        },
-        tmp,
-    )
-    tmp.replace(path)
-
-
-def load_checkpoint(path: Path) -> tuple[ScoringLogicNetwork, dict]:
-    """Rebuild the ensemble saved by `save_checkpoint` (CPU)."""
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    t = ckpt["training"]
-    layer = PredicateLayer(ckpt["predicates"], ckpt["signals"], members=t["members"])
-    model = ScoringLogicNetwork(
-        layer,
-        members=t["members"],
-        temporal_layers=t["temporal_layers"],
-        hardness=t["hardness"],
-        aggregation=t["aggregation"],
-        seed=t["seed"],
-        crisp_off=t.get("crisp_off", 0.0),  # checkpoints before it: DESIGN's sign(w) reading
-        crisp_and=t.get("crisp_and", 0.5),  # … and DESIGN's argmax of each ∧/∨ gate
-    )
-    model.load_state_dict(ckpt["state_dict"])
-    model.eval()
-    return model, ckpt
-
-
 def _curves_png(history: list[dict], path: Path, title: str) -> None:
     import matplotlib
 
@@ -358,7 +309,7 @@ def run(
     track: bool = True,
 ) -> dict:
     """Train one scenario type's ensemble; returns the metrics written to the DVC metrics file."""
-    from pipeline.tracking import file_digest, git_commit, mlflow_client
+    from common.tracking import file_digest, git_commit, mlflow_client
 
     data_dir = Path(data_dir or cfg.path("predicates"))
     negatives_dir = Path(negatives_dir or cfg.path("negatives"))

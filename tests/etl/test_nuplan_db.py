@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from etl import schema
-from etl.errors import BadLogError, SchemaError
-from etl.nuplan_db import READ_COLUMNS, find_gaps, read_log, read_log_meta, summarize
-from etl.nuplan_db_writer import LogWriteError, make_tokens, write_log
+from common.errors import BadLogError, SchemaError
+from etl.nuplan import schema
+from etl.nuplan.db import READ_COLUMNS, find_gaps, read_log, read_log_meta, summarize
+from etl.nuplan.db_writer import LogWriteError, make_tokens, write_log
 from pipeline.cli import app
 
 # The devkit fixture lives in ../shared (next to the repo), on purpose: it was written by

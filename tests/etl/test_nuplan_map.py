@@ -58,10 +58,10 @@ from tiny_town import (  # noqa: F401  (shared with tests/features)
     town_layers,
 )
 
-from etl.errors import MapError, MissingMapError
-from etl.nuplan_map import load_map, read_gpkg
-from etl.nuplan_map_writer import write_map
-from etl.schema import MAPS_VERSION_FILE
+from common.errors import MapError, MissingMapError
+from etl.nuplan.map_writer import write_map
+from etl.nuplan.maps import load_map, read_gpkg
+from etl.nuplan.schema import MAPS_VERSION_FILE
 
 
 @pytest.fixture(scope="module")

@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from etl.nuplan_db import read_log
-from etl.nuplan_map import load_map
-from etl.synth import build_log_tables, run
-from etl.synth_map import LOCATIONS, build_network
-from etl.synth_tags import NUPLAN_SCENARIO_TAGS
-from etl.synth_traffic import EGO_FRONT, EGO_REAR, EGO_WIDTH
-from pipeline.config import load_config
+from common.config import load_config
+from etl.nuplan.db import read_log
+from etl.nuplan.maps import load_map
+from etl.synth.network import LOCATIONS, build_network
+from etl.synth.stage import build_log_tables, run
+from etl.synth.tags import NUPLAN_SCENARIO_TAGS
+from etl.synth.traffic import EGO_FRONT, EGO_REAR, EGO_WIDTH
 
 REPO = Path(__file__).resolve().parents[2]
 MAPS = ["us-nv-las-vegas-strip", "us-pa-pittsburgh-hazelwood"]

@@ -14,12 +14,11 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
-from evaluation import critic
+from common.config import FloraConfig, load_config
+from evaluation.baselines import critic, critic_training
 from export.scorer import ScorerInputError
 from features.catalogue import SIGNAL_INDEX, SIGNAL_NAMES
-from features.negatives import negatives_schema
-from features.tensors import parquet_schema
-from pipeline.config import FloraConfig, load_config
+from features.tensors import negatives_schema, parquet_schema
 
 REPO = Path(__file__).resolve().parents[2]
 STEPS, S = 80, len(SIGNAL_NAMES)
@@ -96,7 +95,7 @@ def cfg(tmp_path_factory: pytest.TempPathFactory) -> FloraConfig:
 
 @pytest.fixture(scope="module")
 def stage(cfg: FloraConfig) -> dict:
-    return critic.run(cfg, TYPE, progress=False)
+    return critic_training.run(cfg, TYPE, progress=False)
 
 
 def test_stage_learns_to_separate_and_writes_outputs(stage: dict, cfg: FloraConfig) -> None:
@@ -129,19 +128,19 @@ def test_onnx_graph_metadata_and_opset(stage: dict, cfg: FloraConfig) -> None:
 
 
 def test_training_is_deterministic_under_seed(cfg: FloraConfig) -> None:
-    data = critic.load_data(cfg, TYPE, cfg.path("predicates"), cfg.path("negatives"))
-    a = critic.train(cfg, data, progress=False)["model"].state_dict()
-    b = critic.train(cfg, data, progress=False)["model"].state_dict()
+    data = critic_training.load_data(cfg, TYPE, cfg.path("predicates"), cfg.path("negatives"))
+    a = critic_training.train(cfg, data, progress=False)["model"].state_dict()
+    b = critic_training.train(cfg, data, progress=False)["model"].state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
     other = cfg.model_copy(update={"critic": cfg.critic.model_copy(update={"seed": 4})})
-    c = critic.train(other, data, progress=False)["model"].state_dict()
+    c = critic_training.train(other, data, progress=False)["model"].state_dict()
     assert not torch.equal(a["encoder.0.weight"], c["encoder.0.weight"])
 
 
 def test_runtime_matches_torch_for_dynamic_n(stage: dict, cfg: FloraConfig) -> None:
     # same seed and data → the same weights as the stage exported
-    data = critic.load_data(cfg, TYPE, cfg.path("predicates"), cfg.path("negatives"))
-    model = critic.train(cfg, data, progress=False)["model"]
+    data = critic_training.load_data(cfg, TYPE, cfg.path("predicates"), cfg.path("negatives"))
+    model = critic_training.train(cfg, data, progress=False)["model"]
     runtime = critic.Critic.load(cfg.path("models") / TYPE)
     assert runtime.signal_names == SIGNAL_NAMES and runtime.window_steps == STEPS
     rng = np.random.default_rng(0)
@@ -183,7 +182,7 @@ def test_runtime_rejects_nan_naming_the_channel(stage: dict, cfg: FloraConfig) -
 
 def test_runtime_does_not_import_torch(stage: dict, cfg: FloraConfig) -> None:
     code = (
-        "import sys, numpy as np; from evaluation.critic import Critic; "
+        "import sys, numpy as np; from evaluation.baselines.critic import Critic; "
         f"c = Critic.load({str(cfg.path('models') / TYPE)!r}); "
         f"c.score(np.zeros((2, {STEPS}, {S}), np.float32)); "
         "assert 'torch' not in sys.modules, 'torch was imported'"
@@ -193,4 +192,4 @@ def test_runtime_does_not_import_torch(stage: dict, cfg: FloraConfig) -> None:
 
 def test_missing_partition_says_which_path(cfg: FloraConfig) -> None:
     with pytest.raises(FileNotFoundError, match="scenario_type=turn"):
-        critic.load_data(cfg, "turn", cfg.path("predicates"), cfg.path("negatives"))
+        critic_training.load_data(cfg, "turn", cfg.path("predicates"), cfg.path("negatives"))

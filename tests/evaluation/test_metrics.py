@@ -27,8 +27,8 @@ import pytest
 import shapely
 from tiny_town import C_LEFT, NAME, NORTH, VERSION, W_LEFT, W_RIGHT, X0, Y0, town_layers
 
-from etl.nuplan_map import load_map
-from etl.nuplan_map_writer import write_map
+from etl.nuplan.map_writer import write_map
+from etl.nuplan.maps import load_map
 from evaluation import metrics as M
 from features.geometry import MapIndex
 from features.signals import CATEGORY_CODES, AgentTracks, Plans

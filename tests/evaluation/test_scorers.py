@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from common.config import load_config
 from evaluation.scorers import CrispScorer, make_scorer
 from export import rules as R
 from features.catalogue import SIGNAL_NAMES
-from pipeline.config import load_config
-from training.train import build_model, save_checkpoint
+from training.checkpoint import save_checkpoint
+from training.train import build_model
 
 ROOT = Path(__file__).resolve().parents[2]
 NAMES = ["InDrivable", "SafeTTC", "Stop", "LeadClose", "TrafficLightRed"]

@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from common.config import load_config
 from evaluation import report, stage
-from pipeline.config import load_config
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -19,11 +19,11 @@ import pytest
 import shapely
 from shapely.geometry import LineString, box
 
-from etl.nuplan_map import NuPlanMap, load_map
-from etl.nuplan_map_writer import write_map
-from etl.schema import INTERSECTION_TYPES, STOP_POLYGON_TYPES, TURN_TYPES
-from etl.synth import write_maps
-from etl.synth_map import build_network
+from etl.nuplan.map_writer import write_map
+from etl.nuplan.maps import NuPlanMap, load_map
+from etl.nuplan.schema import INTERSECTION_TYPES, STOP_POLYGON_TYPES, TURN_TYPES
+from etl.synth.network import build_network
+from etl.synth.stage import write_maps
 from features.geometry import REGION_CAPS_M, STOP_KINDS, MapIndex
 
 TOWN = "us-nv-las-vegas-strip"

@@ -18,9 +18,9 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from common.config import PredicatesConfig, load_config
 from features import predicates as P
 from features.catalogue import NUM_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES
-from pipeline.config import PredicatesConfig, load_config
 
 REPO = Path(__file__).resolve().parents[2]
 PAIRS = [pytest.param(p, id=p.name) for p in P.CATALOGUE]

@@ -14,8 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from tiny_town import C_STRAIGHT_L, NAME, VERSION, X0, Y0, town_layers
 
-from etl.nuplan_map import load_map
-from etl.nuplan_map_writer import write_map
+from etl.nuplan.map_writer import write_map
+from etl.nuplan.maps import load_map
 from features.catalogue import NUM_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES, SIGNALS
 from features.geometry import MapIndex
 from features.signals import (

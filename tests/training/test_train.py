@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 import torch
 
+from common.config import load_config
 from features.catalogue import SIGNAL_NAMES
-from pipeline.config import load_config
 from training.auroc import auroc
-from training.train import Data, build_model, load_checkpoint, tighten_, train
+from training.checkpoint import load_checkpoint
+from training.train import Data, build_model, tighten_, train
 
 REPO = Path(__file__).resolve().parents[2]
 NAMES = [

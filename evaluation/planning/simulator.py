@@ -23,7 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
-from evaluation.proposals import (
+from evaluation.planning.proposals import (
     IDM_ACCEL_MPS2,
     IDM_DECEL_MPS2,
     IDM_DELTA,

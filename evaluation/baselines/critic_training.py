@@ -1,4 +1,5 @@
-"""NC: the neural-critic baseline (DESIGN §7), a re-creation, not the paper's model.
+"""`flora critic` (stage): trains NC, the neural-critic baseline (a re-creation, not the
+paper's model), and exports it as ``critic.onnx`` for `evaluation.baselines.critic`.
 
 The paper compares its rule scorer with a neural critic trained on the same data. We re-create
 one: a small network that tells demonstrated windows (label 1) from perturbed plans of the same
@@ -24,8 +25,7 @@ Outputs of `run` (the stage):
 windows. ``<metrics>/critic/<type>.json``: epochs, val loss, val AUROC (overall and per
 perturbation kind), parity, counts, seconds.
 
-Runtime: ``Critic.load(model_dir).score(signals)``: onnxruntime + numpy only (torch is imported
-only to train and export), single-threaded, the input checks of `export.scorer.Scorer`.
+The runtime that scores with it is `evaluation.baselines.critic` (onnxruntime + numpy only).
 """
 
 from __future__ import annotations
@@ -41,26 +41,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from export.scorer import ScorerInputError, onnx_session
-from export.scorer import check_signals as _check_signals
-from features.tensors import _write_json, read_windows
-from pipeline.config import FloraConfig
+from common.atomic import write_json
+from common.config import FloraConfig
+from evaluation.baselines.critic import MODEL_FILE, MODEL_NAME, SCORE_DEFINITION
+from features.tensors import read_windows
 
 if TYPE_CHECKING:
     import torch
 
 logger = logging.getLogger(__name__)
 
-MODEL_FILE = "critic.onnx"
-MODEL_NAME = "NC neural critic (re-creation)"
-SCORE_DEFINITION = "tanh(logit / 2), in (-1, 1), higher = more expert-like"
 CLIP = 10.0  # normalised inputs are clipped to ±CLIP (robust to far out-of-range values)
 MIN_STD = 1e-6  # a constant channel is divided by 1 instead
 PARITY_CHECK_WINDOWS = 128  # real windows per class in the parity check
-
-
-class CriticInputError(ScorerInputError):
-    """Signals of the wrong shape, dtype or with NaN/inf (a `ScorerInputError`)."""
 
 
 # ---------------------------------------------------------------------------------- data
@@ -428,7 +421,7 @@ def run(
         "seconds": time.perf_counter() - t_start,
         "config": cfg.critic.model_dump(),
     }
-    _write_json(metrics_path, metrics)
+    write_json(metrics_path, metrics)
     logger.info(
         "critic %s: %d epochs, val loss %.4f, val AUROC %.3f, parity %.1e, %.1f s",
         scenario_type,
@@ -439,47 +432,3 @@ def run(
         metrics["seconds"],
     )
     return metrics
-
-
-# ---------------------------------------------------------------------------------- runtime
-
-
-def check_signals(
-    signals: np.ndarray, window_steps: int, signal_names: tuple[str, ...]
-) -> np.ndarray:
-    """Validate candidate signals [N ≥ 1, T, S] as `export.scorer.Scorer` does; raises
-    `CriticInputError`."""
-    return _check_signals(signals, window_steps, signal_names, CriticInputError)
-
-
-class Critic:
-    """An exported critic (``critic.onnx``) in onnxruntime::
-
-    critic = Critic.load("models/stopping")
-    scores = critic.score(signals)  # float32 [N] in (−1, 1), higher is better
-    """
-
-    def __init__(self, model_dir: Path, threads: int = 1) -> None:
-        self.model_dir = Path(model_dir)
-        path = self.model_dir / MODEL_FILE
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: no {MODEL_FILE} (run `flora critic` first)")
-        self._session = onnx_session(path, threads)
-        meta = self._session.get_modelmeta().custom_metadata_map
-        self.metadata = dict(meta)
-        self.scenario_type = meta.get("scenario_type", "")
-        self.signal_names: tuple[str, ...] = tuple(json.loads(meta["signal_names"]))
-        self.window_steps = int(meta["window_steps"])
-        self.hz = float(meta["hz"])
-
-    @classmethod
-    def load(cls, model_dir: Path | str, threads: int = 1) -> Critic:
-        return cls(Path(model_dir), threads)
-
-    def check(self, signals: np.ndarray) -> np.ndarray:
-        """Validate ``signals`` [N, T, S]; returns a C-contiguous float32 array."""
-        return check_signals(signals, self.window_steps, self.signal_names)
-
-    def score(self, signals: np.ndarray) -> np.ndarray:
-        """Critic score per candidate, float32 [N] in (−1, 1) (higher = more expert-like)."""
-        return self._session.run(["score"], {"signals": self.check(signals)})[0]

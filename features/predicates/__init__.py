@@ -41,7 +41,7 @@ from torch import Tensor, nn
 from features.catalogue import DIST_CAP_M, SIGNAL_INDEX, SIGNAL_NAMES, SIGNALS
 
 if TYPE_CHECKING:
-    from pipeline.config import PredicatesConfig
+    from common.config import PredicatesConfig
 
 KINDS = ("action", "condition")
 CATEGORIES = ("safety", "comfort", "efficiency", "environment")

@@ -35,8 +35,8 @@ import pyproj
 import shapely
 from shapely import STRtree
 
-from etl.errors import MapError, MissingMapError
-from etl.schema import (
+from common.errors import MapError, MissingMapError
+from etl.nuplan.schema import (
     DRIVABLE_LAYERS,
     MAP_LAYERS,
     MAPS_VERSION_FILE,

@@ -38,8 +38,8 @@ from typing import Any, NoReturn
 import numpy as np
 import polars as pl
 
-from etl import schema
-from etl.errors import BadLogError, SchemaError
+from common.errors import BadLogError, SchemaError
+from etl.nuplan import schema
 
 logger = logging.getLogger(__name__)
 

@@ -25,7 +25,7 @@ import pyogrio
 import pyproj
 import shapely
 
-from etl.schema import MAP_LAYERS, MAPS_VERSION_FILE, PROJECTED_CRS_KEY
+from etl.nuplan.schema import MAP_LAYERS, MAPS_VERSION_FILE, PROJECTED_CRS_KEY
 
 #: Value of GDAL's OGR_CURRENT_DATE while writing (gpkg_contents.last_change): fixed bytes.
 FIXED_DATE = "2000-01-01T00:00:00.000Z"

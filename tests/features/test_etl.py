@@ -13,9 +13,10 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
 
+from common.config import load_config
 from features.catalogue import SIGNAL_NAMES
-from features.tensors import parquet_schema, read_windows, run
-from pipeline.config import load_config
+from features.etl import run
+from features.tensors import parquet_schema, read_windows
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -132,7 +133,7 @@ def test_rerun_is_byte_identical_and_resumes(etl_out, synth_dir: Path, cfg, tmp_
 def test_bad_log_and_missing_map_are_skipped_with_reasons(
     synth_dir: Path, cfg, tmp_path: Path
 ) -> None:
-    from etl.nuplan_db import read_log
+    from etl.nuplan.db import read_log
 
     logs = tmp_path / "logs"
     logs.mkdir()
@@ -164,13 +165,13 @@ def test_a_code_change_redoes_every_log(etl_out, synth_dir: Path, cfg, tmp_path:
     not reused (the DVC stage re-runs on a code change, and must not keep stale windows)."""
     import shutil
 
-    from features import tensors
+    from features import etl
 
     out, _ = etl_out
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
     before = {m.name: json.loads(m.read_text())["fingerprint"] for m in (copy / "_logs").glob("*")}
-    monkeypatch.setattr(tensors, "code_fingerprint", lambda: "other code")
+    monkeypatch.setattr(etl, "code_fingerprint", lambda: "other code")
     run(cfg, logs_dir=synth_dir / "logs", maps_dir=synth_dir / "maps", out_dir=copy, workers=1,
         progress=False)
     after = {m.name: json.loads(m.read_text())["fingerprint"] for m in (copy / "_logs").glob("*")}
@@ -184,8 +185,8 @@ def test_a_map_change_redoes_the_logs_of_that_map_only(etl_out, synth_dir: Path,
     recorded on it are redone and the others are reused."""
     import sqlite3
 
-    from etl.nuplan_db import read_log_meta
-    from etl.nuplan_map import map_file
+    from etl.nuplan.db import read_log_meta
+    from etl.nuplan.maps import map_file
 
     out, _ = etl_out
     copy, maps = tmp_path / "copy", tmp_path / "maps"

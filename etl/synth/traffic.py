@@ -28,7 +28,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString
 
-from etl.synth_map import Lane, RoadNetwork, offset, resample
+from etl.synth.network import Lane, RoadNetwork, offset, resample
 
 DT = 0.05  # s, 20 Hz
 RECORD_RADIUS_M = 80.0  # agents recorded around the ego (perception range)

@@ -12,7 +12,7 @@ import subprocess
 import warnings
 from pathlib import Path
 
-from pipeline.config import FloraConfig
+from common.config import FloraConfig
 
 
 def tracking_uri(cfg: FloraConfig) -> str:

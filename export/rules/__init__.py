@@ -1339,7 +1339,7 @@ def build_rules(
     limits: CNFLimits = DEFAULT_LIMITS,
 ) -> dict[str, Any]:
     """The rules.json document of a trained ensemble (``checkpoint_meta``: the checkpoint dict
-    of `training.train.load_checkpoint`; ``val_signals`` [N, T, S]: windows for fidelity)."""
+    of `training.checkpoint.load_checkpoint`; ``val_signals`` [N, T, S]: windows for fidelity)."""
     t0 = time.perf_counter()
     names = _names(model, names)
     kind = _kind_lookup(kinds)

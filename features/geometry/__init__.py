@@ -50,8 +50,8 @@ import shapely
 from numba import njit
 from scipy.spatial import cKDTree
 
-from etl.nuplan_map import HEADING_STEP_M, NuPlanMap, Region
-from etl.schema import STOP_POLYGON_TYPES, TURN_TYPES
+from etl.nuplan.maps import HEADING_STEP_M, NuPlanMap, Region
+from etl.nuplan.schema import STOP_POLYGON_TYPES, TURN_TYPES
 from features.catalogue import DIST_CAP_M, SIGNALS
 
 log = logging.getLogger(__name__)

@@ -14,11 +14,9 @@ in any order by any number of worker processes and come out byte-identical.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import multiprocessing as mp
-import os
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -26,12 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-from etl import schema
-from etl.nuplan_db_writer import write_log
-from etl.nuplan_map_writer import write_map
-from etl.synth_map import LOCATIONS, build_network, to_layers
-from etl.synth_tags import detect_tags
-from etl.synth_traffic import DT, simulate
+from common.atomic import write_json
+from etl.nuplan import schema
+from etl.nuplan.db_writer import write_log
+from etl.nuplan.map_writer import write_map
+from etl.synth.network import LOCATIONS, build_network, to_layers
+from etl.synth.tags import detect_tags
+from etl.synth.traffic import DT, simulate
 
 logger = logging.getLogger(__name__)
 
@@ -342,7 +341,7 @@ def run(
         "tags": dict(sorted(sum((Counter(s.tags) for s in summaries), Counter()).items())),
         "per_log": [s.__dict__ for s in summaries],
     }
-    _write_json_atomic(out_dir / "synth_manifest.json", manifest)
+    write_json(out_dir / "synth_manifest.json", manifest)
     return summaries
 
 
@@ -351,8 +350,3 @@ def _progress(total: int, desc: str, enabled: bool):
 
     return tqdm(total=total, desc=desc, unit="log", disable=not enabled)
 
-
-def _write_json_atomic(path: Path, data: object) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from etl import schema
+from etl.nuplan import schema
 
 logger = logging.getLogger(__name__)
 

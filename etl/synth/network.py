@@ -19,7 +19,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from etl.schema import INTERSECTION_TYPES, STOP_POLYGON_TYPES, TURN_TYPES
+from etl.nuplan.schema import INTERSECTION_TYPES, STOP_POLYGON_TYPES, TURN_TYPES
 
 SAMPLE_M = 1.0  # spacing of centre-line samples
 
