@@ -1,8 +1,10 @@
 """One typed configuration object, loaded from ``params.yaml`` with CLI overrides.
 
-Every stage reads its parameters from here (STYLE: a config value lives only in params.yaml).
-Relative paths in params.yaml are resolved against the directory that holds params.yaml, so a
-stage behaves the same whatever the working directory (and under ``dvc exp run --temp``).
+Every stage reads its parameters from here. A value lives only in params.yaml: the classes
+below declare each key's type, range and meaning and give no defaults, so a missing key is an
+error that names it, never a silent second value. Relative paths in params.yaml are resolved
+against the directory that holds params.yaml, so a stage behaves the same whatever the working
+directory (and under ``dvc exp run --temp``).
 """
 
 from __future__ import annotations
@@ -23,66 +25,59 @@ class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def _f(description: str, **constraints: Any) -> Any:
+    """A required field: its value comes from params.yaml, never from a default here."""
+    return Field(..., description=description, **constraints)
+
+
 class PathsConfig(_Section):
     """Where each stage reads and writes. Relative to params.yaml's directory."""
 
-    synth: Path = Path("data/synth")
-    logs: Path = Path("data/synth/logs")
-    maps: Path = Path("data/synth/maps")
-    predicates: Path = Path("data/predicates")
-    negatives: Path = Path("data/negatives")
-    models: Path = Path("models")
-    metrics: Path = Path("metrics")
-    reports: Path = Path("reports")
-    mlflow_db: Path = Path("mlflow.db")
+    synth: Path = _f("`flora synth` output: logs/, maps/, synth_manifest.json")
+    logs: Path = _f("nuPlan log databases (*.db) the ETL reads")
+    maps: Path = _f("nuPlan maps root (nuplan-maps-v1.0.json + <location>/<version>/map.gpkg)")
+    predicates: Path = _f("Parquet predicate tensors + manifest.json (`flora etl`)")
+    negatives: Path = _f("perturbed windows (`flora negatives`)")
+    models: Path = _f("per scenario type: ensemble.pt, scorer.onnx, rules.json, critic.onnx …")
+    metrics: Path = _f("DVC metrics files (train/, export/, critic/, eval.json)")
+    reports: Path = _f("the evaluation's per-scenario records and the HTML/Markdown report")
+    mlflow_db: Path = _f("MLflow's sqlite backend (made absolute at run time)")
 
 
 class SynthConfig(_Section):
     """The synthetic nuPlan-format data set (`flora synth`)."""
 
-    logs: int = Field(12, ge=1, description="number of logs to write")
-    seed: int = 0
-    duration_s: float = Field(120.0, gt=10.0, description="length of each log")
-    locations: list[str] = ["us-nv-las-vegas-strip", "us-pa-pittsburgh-hazelwood"]
-    scale: float = Field(1.0, gt=0.0, description="multiplies the number of logs (benchmarks)")
-    workers: int = Field(2, ge=1)
+    logs: int = _f("number of logs to write (× scale)", ge=1)
+    seed: int = _f("seed of the towns' traffic and the log tokens")
+    duration_s: float = _f("recorded seconds per log (20 Hz)", gt=10.0)
+    locations: list[str] = _f("towns (nuPlan map names) the logs cycle through", min_length=1)
+    scale: float = _f("multiplies the number of logs (benchmark-sized data)", gt=0.0)
+    workers: int = _f("spawn-based worker processes", ge=1)
 
 
 class EtlConfig(_Section):
-    """Scenario windows and predicate tensors (`flora etl`)."""
+    """Scenario windows and predicate tensors (`flora etl`, `flora negatives`)."""
 
-    window_steps: int = Field(80, ge=2, description="steps per window (4 s at 20 Hz)")
-    hz: float = Field(20.0, gt=0)
-    stride: int = Field(
-        4, ge=1, description="every stride-th frame of a tagged run starts a window"
-    )
-    split: dict[str, float] = {"train": 0.7, "val": 0.15, "test": 0.15}
-    seed: int = 0
-    workers: int = Field(2, ge=1)
+    window_steps: int = _f("steps per window (80: 4 s at 20 Hz)", ge=2)
+    hz: float = _f("frame rate of the logs and windows", gt=0)
+    stride: int = _f("every stride-th frame of a tagged run starts a window", ge=1)
+    split: dict[str, float] = _f("fractions of logs (never windows) per split: train, val, test")
+    seed: int = _f("seed of the split by log")
+    workers: int = _f("spawn-based worker processes", ge=1)
 
 
 class ScenarioRule(_Section):
-    type: str
-    contains: list[str]
+    type: str = _f("scenario type the rule maps to")
+    contains: list[str] = _f("substrings of nuPlan tags that map to the type")
 
 
 class ScenariosConfig(_Section):
-    """nuPlan scenario tags → the 9 scenario types (versioned table, DESIGN §3)."""
+    """nuPlan scenario tags → the 9 scenario types (versioned table, docs/method.md §1)."""
 
-    mapping_version: int = 1
-    types: list[str] = [
-        "change_lane",
-        "following",
-        "near_static",
-        "near_vru",
-        "turn",
-        "stopping",
-        "starting",
-        "stationary",
-        "traversing",
-    ]
-    rules: list[ScenarioRule] = []
-    explicit: dict[str, list[str]] = {}
+    mapping_version: int = _f("version of the tag table; bump it when the table changes")
+    types: list[str] = _f("the scenario types, one model each", min_length=1)
+    rules: list[ScenarioRule] = _f("ordered substring rules: the first match wins")
+    explicit: dict[str, list[str]] = _f("tags no rule matches, listed per type")
 
     def type_of(self, tag: str) -> str | None:
         """Scenario type of a nuPlan tag, or None when the table does not map it."""
@@ -101,124 +96,116 @@ class PredicatesConfig(_Section):
     Names are checked against the catalogue by `features.predicates.predicate_names`.
     """
 
-    conditions: dict[str, list[str]] = {}
-    all_types: Literal["all"] | list[str] = "all"
+    conditions: dict[str, list[str]] = _f("per scenario type: its condition predicates")
+    all_types: Literal["all"] | list[str] = _f("conditions of the all-types model ('all': all 63)")
 
 
 class TrainingConfig(_Section):
-    """Scoring Logic Network ensembles, Algorithm 1 (DESIGN §5)."""
+    """Scoring Logic Network ensembles, Algorithm 1 (docs/method.md §3–§4)."""
 
-    members: int = Field(10, ge=1)
-    temporal_layers: int = Field(2, ge=1)
-    hardness: float = Field(10.0, gt=0, le=40.0, description="h of the soft min/max")
-    aggregation: Literal["tree", "chain"] = "tree"
-    lr: float = Field(1e-4, gt=0)
-    batch_size: int = Field(32, ge=1)
-    alpha: float = Field(1e-5, ge=0, description="θ tightening step")
-    beta: float = Field(1e-3, ge=0, description="∧-weight step of the aggregation layers")
-    w_max: float = Field(2.0, description="cap of the ∧ gate logit")
-    max_epochs: int = Field(12, ge=1)
-    patience: int = Field(
-        10, ge=1, description="early stop: epochs without a better selected epoch (`select`)"
+    members: int = _f("ensemble members per scenario type", ge=1)
+    temporal_layers: int = _f("stacked {G, F, identity} layers", ge=1)
+    hardness: float = _f("h of the soft min/max", gt=0, le=40.0)
+    aggregation: Literal["tree", "chain"] = _f("aggregation layer: balanced tree or left fold")
+    lr: float = _f("Adam's learning rate", gt=0)
+    batch_size: int = _f("windows per step", ge=1)
+    alpha: float = _f("θ tightening step: θ ← θ − α·sign(∂J/∂θ)", ge=0)
+    beta: float = _f("∧-weight step of the aggregation layers: w∧ ← min(w∧ + β, w_max)", ge=0)
+    w_max: float = _f("cap of the ∧ gate logit")
+    max_epochs: int = _f("epochs at most", ge=1)
+    patience: int = _f("early stop: epochs without a better selected epoch (`select`)", ge=1)
+    select: Literal["val_auroc", "val_loss"] = _f(
+        "which epoch's model is kept: best val AUROC (ties: best val score) or best val loss"
     )
-    select: Literal["val_auroc", "val_loss"] = Field(
-        "val_auroc",
-        description="which epoch's model is kept: best val AUROC (ties: best val score) or best "
-        "val loss",
-    )
-    min_epoch_windows: int = Field(
-        0,
+    min_epoch_windows: int = _f(
+        "an epoch draws at least this many training windows (whole shuffled passes; 0: one "
+        "pass), so small types get as many steps as the others",
         ge=0,
-        description="an epoch draws at least this many training windows (whole shuffled passes; "
-        "0: one pass), so small types get as many steps as the others",
     )
-    max_train_windows: int | None = Field(500, ge=1, description="per type (None = all)")
-    max_eval_windows: int | None = Field(
-        250, ge=1, description="val windows (and 2× negatives) scored each epoch (None = all)"
+    max_train_windows: int | None = _f("training windows per type (None: all)", ge=1)
+    max_eval_windows: int | None = _f(
+        "val windows (and 2× negatives) scored each epoch (None: all)", ge=1
     )
-    theta_jitter: float = Field(0.05, ge=0, description="per-member θ init spread (× range)")
-    sign_init: Literal["data", "random"] = Field(
-        "random",
-        description="negation-gate signs at the start: each literal true on the training "
-        "demonstrations on average (data), or random",
+    theta_jitter: float = _f("per-member θ init spread (× the θ range)", ge=0)
+    sign_init: Literal["data", "random"] = _f(
+        "negation-gate signs at the start: each literal true on the training demonstrations on "
+        "average (data), or random"
     )
-    crisp_off: float = Field(
-        0.0,
+    crisp_off: float = _f(
+        "crisp reading of a negation gate with |tanh(w)| below this: switched off, its ∨ pair a "
+        "tautology (0: sign(w) everywhere)",
         ge=0,
         lt=1,
-        description="crisp reading of a negation gate with |tanh(w)| below this: switched off, "
-        "its ∨ pair a tautology (0: DESIGN's sign(w) everywhere)",
     )
-    crisp_and: float = Field(
-        0.5,
+    crisp_and: float = _f(
+        "crisp reading of a pair's ∧/∨ gate: ∧ where its ∧ weight is at least this, else ∨ "
+        "(0.5: the argmax)",
         gt=0,
         lt=1,
-        description="crisp reading of a pair's ∧/∨ gate: ∧ where its ∧ weight is at least this, "
-        "else ∨ (0.5: DESIGN's argmax)",
     )
-    seed: int = 0
-    device: Literal["auto", "cpu", "cuda"] = "auto"
-    threads: int = Field(1, ge=1)
-    experiment: str = "flora"
+    seed: int = _f("seed of the members' init and the shuffling")
+    device: Literal["auto", "cpu", "cuda"] = _f("auto: CUDA when present, else the CPU")
+    threads: int = _f("torch intra-op threads", ge=1)
+    experiment: str = _f("MLflow experiment name")
 
 
 class CriticConfig(_Section):
-    """The neural-critic baseline (NC, DESIGN §7): a small network trained on the same windows
-    with perturbed plans as negatives. A re-creation, not the paper's model."""
+    """The neural-critic baseline (NC, docs/method.md §6): a small network trained on the same
+    windows with perturbed plans as negatives. A re-creation, not the paper's model."""
 
-    hidden: int = Field(64, ge=4, description="width of the per-step encoder and the head")
-    lr: float = Field(1e-3, gt=0)
-    batch_size: int = Field(64, ge=1)
-    max_epochs: int = Field(30, ge=1)
-    patience: int = Field(5, ge=1, description="early stop: epochs without a better val loss")
-    max_train_windows: int | None = Field(2000, ge=1, description="positives per type (None = all)")
-    seed: int = 0
-    threads: int = Field(1, ge=1)
+    hidden: int = _f("width of the per-step encoder and the head", ge=4)
+    lr: float = _f("Adam's learning rate", gt=0)
+    batch_size: int = _f("windows per step", ge=1)
+    max_epochs: int = _f("epochs at most", ge=1)
+    patience: int = _f("early stop: epochs without a better val loss", ge=1)
+    max_train_windows: int | None = _f("positives per type (None: all)", ge=1)
+    seed: int = _f("seed of the init and the shuffling")
+    threads: int = _f("torch intra-op threads", ge=1)
 
 
 class ProposalsConfig(_Section):
-    """Candidate trajectories (DESIGN §7)."""
+    """Candidate trajectories (docs/method.md §6)."""
 
-    speed_fractions: list[float] = [0.2, 0.4, 0.6, 0.8, 1.0]  # × speed limit (PDM-style)
-    lateral_offsets_m: list[float] = [-1.0, 0.0, 1.0]
-    horizon_s: float = Field(4.0, gt=0)
-    # acceleration-time sampler (proposer ablation): constant a_lon for a duration, then hold
-    at_accels_mps2: list[float] = [-4.0, -2.0, -1.0, 0.0, 1.0]
-    at_durations_s: list[float] = [1.0, 2.0, 4.0]
+    speed_fractions: list[float] = _f("target speeds as fractions of the speed limit (PDM)")
+    lateral_offsets_m: list[float] = _f("lateral offsets from the route's centre line")
+    horizon_s: float = _f("length of a proposal", gt=0)
+    at_accels_mps2: list[float] = _f("acceleration-time sampler: constant accelerations")
+    at_durations_s: list[float] = _f("acceleration-time sampler: how long each is held")
 
 
 class EvaluationConfig(_Section):
-    """Closed-loop evaluation on the held-out test logs (DESIGN §7)."""
+    """Closed-loop evaluation on the held-out test logs (docs/method.md §6)."""
 
-    proposals: ProposalsConfig = ProposalsConfig()
-    num_proposals: int = Field(15, ge=3, le=30, description="PDM-style proposals per re-plan")
-    proposer: Literal["pdm", "at"] = "pdm"
-    scenario_s: float = Field(15.0, gt=0, description="closed-loop length of one scenario")
-    replan_hz: float = Field(10.0, gt=0, description="20, 10 or 5 Hz")
-    split: Literal["test", "val", "train"] = "test"  # held-out logs; never tune on test
-    scenarios_per_type: int = Field(3, ge=1, description="test scenarios per type (seeded pick)")
-    scorers: list[Literal["sln", "crisp", "er", "nc"]] = ["sln", "crisp", "er", "nc"]
-    modes: list[Literal["non_reactive", "reactive"]] = ["non_reactive", "reactive"]
-    # ablations run the SLN scorer, non-reactive, on this many scenarios per type
-    ablation_scenarios_per_type: int = Field(1, ge=0)
-    ablation_num_proposals: list[int] = [3, 5, 10, 15, 20, 30]
-    ablation_replan_hz: list[float] = [20.0, 10.0, 5.0]
-    ablation_proposers: list[Literal["pdm", "at"]] = ["pdm", "at"]
-    seed: int = 0
-    workers: int = Field(2, ge=1, description="spawn-based worker processes (one per scenario)")
+    proposals: ProposalsConfig = _f("the proposers' grids")
+    num_proposals: int = _f("PDM-style proposals per re-plan", ge=3, le=30)
+    proposer: Literal["pdm", "at"] = _f("pdm: IDM along the route; at: acceleration-time")
+    scenario_s: float = _f("closed-loop length of one scenario", gt=0)
+    replan_hz: float = _f("re-planning rate (20, 10 or 5 Hz)", gt=0)
+    split: Literal["test", "val", "train"] = _f("the logs evaluated (never tune on test)")
+    scenarios_per_type: int = _f("scenarios per type (seeded pick)", ge=1)
+    scorers: list[Literal["sln", "crisp", "er", "nc"]] = _f("scorers compared")
+    modes: list[Literal["non_reactive", "reactive"]] = _f("CLS-NR (log replay), CLS-R (IDM)")
+    ablation_scenarios_per_type: int = _f(
+        "scenarios per type of the ablations (SLN, non-reactive)", ge=0
+    )
+    ablation_num_proposals: list[int] = _f("proposal counts of the #proposals ablation")
+    ablation_replan_hz: list[float] = _f("re-planning rates of the re-planning ablation")
+    ablation_proposers: list[Literal["pdm", "at"]] = _f("proposers of the proposer ablation")
+    seed: int = _f("seed of the scenario pick")
+    workers: int = _f("spawn-based worker processes (one scenario each)", ge=1)
 
 
 class FloraConfig(_Section):
-    """The whole pipeline's configuration (params.yaml)."""
+    """The whole pipeline's configuration: every section of params.yaml, each value required."""
 
-    paths: PathsConfig = PathsConfig()
-    synth: SynthConfig = SynthConfig()
-    scenarios: ScenariosConfig = ScenariosConfig()
-    etl: EtlConfig = EtlConfig()
-    training: TrainingConfig = TrainingConfig()
-    predicates: PredicatesConfig = PredicatesConfig()
-    critic: CriticConfig = CriticConfig()
-    evaluation: EvaluationConfig = EvaluationConfig()
+    paths: PathsConfig
+    synth: SynthConfig
+    scenarios: ScenariosConfig
+    etl: EtlConfig
+    training: TrainingConfig
+    predicates: PredicatesConfig
+    critic: CriticConfig
+    evaluation: EvaluationConfig
     root: Path = Field(Path("."), exclude=True, description="directory of params.yaml")
 
     def path(self, name: str) -> Path:
@@ -257,10 +244,11 @@ def load_config(
             raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: expected a mapping at the top level")
-    elif params is not None:
-        raise ConfigError(f"{path}: params file not found")
     else:
-        data = {}
+        raise ConfigError(
+            f"{path}: params file not found (run from the repository root, pass --params, or "
+            "set $FLORA_PARAMS)"
+        )
     items = (
         overrides.items() if isinstance(overrides, dict) else map(parse_override, overrides or [])
     )

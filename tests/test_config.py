@@ -5,8 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import yaml
+from pydantic import BaseModel
 
-from common.config import ConfigError, TrainingConfig, load_config
+from common.config import ConfigError, FloraConfig, load_config
 
 PARAMS = Path(__file__).resolve().parents[1] / "params.yaml"
 
@@ -27,12 +29,39 @@ def test_an_out_of_range_override_names_the_file_and_the_field(override, message
         load_config(PARAMS, [override])
 
 
-def test_crisp_off_defaults_to_designs_sign_reading_and_params_sets_it() -> None:
-    assert TrainingConfig().crisp_off == 0.0  # without params: sign(w) everywhere (DESIGN)
-    assert load_config(PARAMS, ["training.crisp_off=0"]).training.crisp_off == 0.0
-    assert load_config(PARAMS).training.crisp_off == 0.2
+def _fields(model: type[BaseModel], prefix: str = ""):
+    for name, field in model.model_fields.items():
+        yield f"{prefix}{name}", field
+        sub = field.annotation
+        if isinstance(sub, type) and issubclass(sub, BaseModel):
+            yield from _fields(sub, f"{prefix}{name}.")
 
 
-def test_crisp_and_defaults_to_designs_argmax_reading() -> None:
-    assert TrainingConfig().crisp_and == 0.5  # without params: the argmax of each gate
-    assert TrainingConfig().min_epoch_windows == 0  # one pass an epoch
+def test_params_yaml_is_the_single_source_of_values() -> None:
+    """The typed config declares types, ranges and meanings but no values: every key is
+    required (so no second set of defaults can drift from params.yaml) and described."""
+    fields = [(k, f) for k, f in _fields(FloraConfig) if k != "root"]
+    assert len(fields) > 80
+    assert [k for k, f in fields if not f.is_required()] == []
+    assert [k for k, f in fields
+            if not f.description and not (isinstance(f.annotation, type)
+                                          and issubclass(f.annotation, BaseModel))] == []
+    cfg = load_config(PARAMS)  # params.yaml gives every one of them
+    assert cfg.training.crisp_off == 0.2 and cfg.training.crisp_and == 0.6
+
+
+def test_a_key_missing_from_params_is_an_error_naming_it(tmp_path: Path) -> None:
+    data = yaml.safe_load(PARAMS.read_text())
+    del data["training"]["lr"]
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"params\.yaml: 1 validation error(.|\n)*training\.lr\n"
+                                          r"\s+Field required"):
+        load_config(params)
+
+
+def test_a_missing_params_file_is_an_error(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("FLORA_PARAMS", raising=False)
+    with pytest.raises(ConfigError, match=r"params\.yaml: params file not found"):
+        load_config()

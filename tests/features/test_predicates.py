@@ -346,14 +346,14 @@ def test_params_yaml_selects_10_to_20_conditions_per_type() -> None:
 
 def test_predicate_names_reports_bad_config() -> None:
     cfg = PredicatesConfig(conditions={"turn": ["RouteTurnsLeft", "TurnLeftt"],
-                                       "odd": ["SafeTTC"]})
+                                       "odd": ["SafeTTC"]}, all_types="all")
     with pytest.raises(P.UnknownPredicateError, match="TurnLeftt"):
         P.predicate_names(cfg, "turn")
     with pytest.raises(P.UnknownPredicateError, match="actions"):
         P.predicate_names(cfg, "odd")
     with pytest.raises(KeyError, match="following"):
         P.predicate_names(cfg, "following")
-    subset = PredicatesConfig(all_types=["EgoFast", "EgoSlow"])
+    subset = PredicatesConfig(conditions={}, all_types=["EgoFast", "EgoSlow"])
     assert P.predicate_names(subset, "all")[20:] == ["EgoSlow", "EgoFast"]
 
 
