@@ -10,7 +10,7 @@ from pydantic import BaseModel
 
 from common.config import ConfigError, FloraConfig, load_config
 
-PARAMS = Path(__file__).resolve().parents[1] / "params.yaml"
+PARAMS = Path(__file__).resolve().parents[2] / "params.yaml"
 
 
 @pytest.mark.parametrize(
