@@ -260,7 +260,8 @@ def test_locate_agrees_with_lanes_at_and_project_to_baseline(town: NuPlanMap,
 def _break_tie_numpy(index: MapIndex, heading, point, seg, d2, t):
     """The numpy `MapIndex._break_tie` that the compiled `_tie_kernel` replaced: the reference
     it must equal bit for bit (ETL outputs go through it)."""
-    from features.geometry import HEADING_WEIGHT_M_PER_RAD, _run_starts, _wrap
+    from features.geometry import HEADING_WEIGHT_M_PER_RAD
+    from features.geometry.kit import _run_starts, _wrap
 
     node = index._seg_node[seg]
     start = _run_starts(point, node)  # one run per (point, node)
