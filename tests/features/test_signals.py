@@ -25,12 +25,12 @@ from features.signals import (
     AgentTracks,
     Plans,
     Scene,
-    _agent_signals,
-    _kinematics,
-    _map_signals,
     footprint_corners,
     signals_for,
 )
+from features.signals.agents import _agent_signals
+from features.signals.ego import _kinematics
+from features.signals.road import _map_signals
 
 T, DT = 80, 0.05
 TIME = np.arange(T) * DT
