@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
-from etl.nuplan.db import NuPlanLog
+from etl.nuplan.log import NuPlanLog
 from etl.nuplan.maps import NuPlanMap
 from features.geometry import MapIndex
 from features.signals import CATEGORY_CODES, LIGHT_CODES, NO_LIGHT, AgentTracks, Plans, Scene

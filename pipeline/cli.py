@@ -523,7 +523,8 @@ def logs_info(
     With several logs, a bad one is reported and skipped; the exit code is 1 if any failed.
     """
     from common.errors import FloraInputError
-    from etl.nuplan.db import read_log, summarize  # lazy: keeps `flora --help` fast
+    from etl.nuplan.db import read_log  # lazy: keeps `flora --help` fast
+    from etl.nuplan.log import summarize
 
     infos, failed = [], 0
     for db in dbs:

@@ -1,8 +1,8 @@
-"""Atomic writer of nuPlan log databases (used by ``flora synth``; the reader is ``nuplan_db``).
+"""Atomic writer of nuPlan log databases (used by ``flora synth``; the reader is ``etl.nuplan.db``).
 
 Input is columnar: ``{table: {column: values}}`` with tokens as ``bytes`` (or a numpy ``S<k>`` /
-``uint8 [N, k]`` array). Every table of ``etl.schema`` is created, including ones given no rows
-(``camera``, ``image``), then the indexes. Rows are inserted with ``executemany`` in one
+``uint8 [N, k]`` array). Every table of ``etl.nuplan.schema`` is created, including ones given
+no rows (``camera``, ``image``), then the indexes. Rows are inserted with ``executemany`` in one
 transaction with journaling and syncing off, into a temporary file in the target directory that
 is ``os.replace``-d onto ``path`` at the end: a crash never leaves a partial ``.db`` under the
 final name. The same input gives the same bytes (no random or time-dependent content).
@@ -85,8 +85,8 @@ def write_log(
     """Write a nuPlan log database at ``path`` atomically; returns ``path``.
 
     ``tables`` maps table → column → values (columns of a table all of one length). Tables and
-    columns must exist in ``etl.schema``; tables not given are created empty. ``indexes`` also
-    creates nuPlan's secondary indexes (after the inserts). Raises :class:`LogWriteError`.
+    columns must exist in ``etl.nuplan.schema``; tables not given are created empty. ``indexes``
+    also creates nuPlan's secondary indexes (after the inserts). Raises :class:`LogWriteError`.
     """
     path = Path(path)
     _validate(path, tables)

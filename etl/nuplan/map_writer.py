@@ -1,8 +1,8 @@
 """Write a nuPlan-format GeoPackage map (used by `flora synth` and by tests).
 
 `write_map` writes ``<maps_root>/<map_name>/<version>/map.gpkg`` with every layer of
-`etl.schema.MAP_LAYERS` and registers the version in ``<maps_root>/nuplan-maps-v1.0.json``,
-the layout that `etl.nuplan_map.load_map` and nuplan-devkit's GPKGMapsDB read. Both files are
+`etl.nuplan.schema.MAP_LAYERS` and registers the version in ``<maps_root>/nuplan-maps-v1.0.json``,
+the layout that `etl.nuplan.maps.load_map` and nuplan-devkit's GPKGMapsDB read. Both files are
 replaced atomically (built beside the target, then ``os.replace``), and the same input gives
 the same bytes: GDAL's timestamps are pinned with its ``OGR_CURRENT_DATE`` option.
 """

@@ -5,10 +5,10 @@ A maps root looks like nuPlan's (``~/nuplan/dataset/maps``)::
     <maps_root>/nuplan-maps-v1.0.json        {"<map_name>": {"version": "9.15.1915", ...}, ...}
     <maps_root>/<map_name>/<version>/map.gpkg
 
-`load_map` reads every layer of `etl.schema.MAP_LAYERS` with pyogrio (Arrow → shapely 2) and
-reprojects it into the CRS named by the ``meta`` row ``projectedCoordSystem`` (metres), as
-nuplan-devkit's ``GPKGMapsDB.load_vector_layer`` does with ``to_crs``. Facts about the layers
-are in docs/nuplan_map_schema.md.
+`load_map` reads every layer of `etl.nuplan.schema.MAP_LAYERS` with pyogrio (Arrow → shapely 2,
+in `etl.nuplan.gpkg`) and reprojects it into the CRS named by the ``meta`` row
+``projectedCoordSystem`` (metres), as nuplan-devkit's ``GPKGMapsDB.load_vector_layer`` does
+with ``to_crs``. Facts about the layers are in docs/nuplan_map_schema.md.
 
 Conventions of `NuPlanMap`:
 
@@ -31,30 +31,34 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pyogrio
-import pyproj
 import shapely
 from shapely import STRtree
 
 from common.errors import MapError, MissingMapError
+from etl.nuplan.gpkg import _projected_crs, _read_table
+from etl.nuplan.map_arrays import (
+    NO_FID,
+    _as_xy,
+    _csr,
+    _ids,
+    _lookup,
+    _merge_lines,
+    _neighbours,
+    _take,
+    _wrap,
+    _xy_of,
+)
 from etl.nuplan.schema import (
     DRIVABLE_LAYERS,
     MAP_LAYERS,
     MAPS_VERSION_FILE,
-    PROJECTED_CRS_KEY,
     STOP_POLYGON_TYPES,
 )
 
 log = logging.getLogger(__name__)
 
-NO_FID = -1  # "no reference" in int64 fid arrays
 HEADING_STEP_M = 0.5  # step for baseline headings (devkit: distance_for_heading_estimation)
 CLOSE_GAPS_M = 0.05  # Region: gaps between polygons narrower than twice this are closed
-
-_POLARS_DTYPES = {"int64": pl.Int64, "float64": pl.Float64, "str": pl.Utf8}
-_ALLOWED_GEOMETRY = {  # schema geometry → accepted shapely type ids
-    "Polygon": {shapely.GeometryType.POLYGON, shapely.GeometryType.MULTIPOLYGON},
-    "LineString": {shapely.GeometryType.LINESTRING, shapely.GeometryType.MULTILINESTRING},
-}
 
 
 # ------------------------------------------------------------------------------ building blocks
@@ -65,7 +69,7 @@ class VectorLayer:
     """One map layer: attribute table and geometry, row-aligned, in the map's projected CRS."""
 
     name: str
-    table: pl.DataFrame  # key columns of etl.schema.MAP_LAYERS[name], one row per feature
+    table: pl.DataFrame  # key columns of etl.nuplan.schema.MAP_LAYERS[name], one row per feature
     geometry: np.ndarray  # object[F] shapely geometries, metres
 
     def __len__(self) -> int:
@@ -181,7 +185,7 @@ class NuPlanMap:
                 f"lanes={self.n_lanes}, connectors={self.n_nodes - self.n_lanes})")
 
     def layer(self, name: str) -> VectorLayer:
-        """The layer called ``name`` (a key of etl.schema.MAP_LAYERS other than ``meta``)."""
+        """The layer called ``name`` (a key of etl.nuplan.schema.MAP_LAYERS other than ``meta``)."""
         if name not in self.layers:
             raise KeyError(f"{name!r} is not a vector layer; expected one of {sorted(self.layers)}")
         return self.layers[name]
@@ -556,165 +560,3 @@ def read_gpkg(gpkg: Path, name: str, version: str) -> NuPlanMap:
             table, geometry = _read_table(gpkg, layer, crs)
             layers[layer] = VectorLayer(layer, table, geometry)
     return NuPlanMap(gpkg, name, version, crs, meta, layers)
-
-
-def _projected_crs(gpkg: Path, meta: pl.DataFrame) -> str:
-    rows = meta.filter(pl.col("key") == PROJECTED_CRS_KEY)["value"]
-    if len(rows) == 0 or not rows[0]:
-        raise MapError(gpkg, f"no row with key {PROJECTED_CRS_KEY!r} "
-                       f"(keys: {meta['key'].to_list()})", layer="meta", column="key",
-                       expected=f'a row key="{PROJECTED_CRS_KEY}", value="EPSG:<utm zone>"')
-    try:
-        pyproj.CRS.from_user_input(rows[0])
-    except pyproj.exceptions.CRSError:
-        raise MapError(gpkg, f"{PROJECTED_CRS_KEY} = {rows[0]!r} is not a CRS", layer="meta",
-                       column="value", expected='a CRS such as "EPSG:32611"') from None
-    return str(rows[0])
-
-
-def _read_table(gpkg: Path, layer: str, crs: str | None = None) -> tuple[pl.DataFrame, np.ndarray]:
-    """Key columns of a layer (typed per schema) and its geometry reprojected into ``crs``."""
-    spec = MAP_LAYERS[layer]
-    info = pyogrio.read_info(gpkg, layer=layer)
-    fields = [str(f) for f in info["fields"]]
-    fid_column = info.get("fid_column") or "fid"
-    wanted = [c for c in spec.columns if c != "fid"]
-    for column in spec.required_columns:
-        if column != "fid" and column not in fields:
-            raise MapError(gpkg, "key column missing", layer=layer, column=column,
-                           expected=f"columns {', '.join(spec.required_columns)}")
-    meta, arrow = pyogrio.read_arrow(gpkg, layer=layer, columns=[c for c in wanted if c in fields],
-                                     return_fids=spec.geometry is not None or "fid" in spec.columns,
-                                     read_geometry=spec.geometry is not None)
-    geom_name = meta.get("geometry_name") or ""
-    names = arrow.column_names
-    columns = {}
-    for column, dtype in spec.columns.items():
-        source = column
-        if column == "fid":  # the feature id comes back under the layer's fid column name
-            source = next((c for c in (fid_column, "OGC_FID", "fid") if c in names), "")
-        if source in names:
-            series = pl.from_arrow(arrow.column(source))
-            columns[column] = _typed(series, dtype, gpkg, layer, column)
-        else:  # an optional column this map does not have
-            columns[column] = pl.Series(column, [None] * arrow.num_rows,
-                                        dtype=_POLARS_DTYPES[dtype])
-    table = pl.DataFrame(columns) if columns else pl.DataFrame()
-    if spec.geometry is None:
-        return table, np.empty(0, dtype=object)
-
-    geometry = shapely.from_wkb(arrow.column(geom_name).to_numpy(zero_copy_only=False)
-                                if geom_name else np.full(arrow.num_rows, None))
-    type_id = shapely.get_type_id(geometry)
-    allowed = _ALLOWED_GEOMETRY[spec.geometry]
-    bad = ~np.isin(type_id, [int(t) for t in allowed])
-    if bad.any():
-        found = sorted({shapely.GeometryType(t).name if t >= 0 else "no geometry"
-                        for t in type_id[bad]})
-        raise MapError(gpkg, f"{int(bad.sum())} of {len(geometry)} features have geometry {found}",
-                       layer=layer, column=geom_name or None,
-                       expected=" or ".join(sorted(t.name for t in allowed)))
-    source_crs = meta.get("crs")
-    if crs is not None and source_crs and not _same_crs(source_crs, crs):
-        transformer = _transformer(source_crs, crs)
-        geometry = shapely.transform(
-            geometry, lambda c: np.column_stack(transformer.transform(c[:, 0], c[:, 1])))
-    return table, geometry
-
-
-def _typed(series: pl.Series, dtype: str, gpkg: Path, layer: str, column: str) -> pl.Series:
-    """A column cast to its schema dtype; numeric text (as in some maps) is parsed, "" → null."""
-    target = _POLARS_DTYPES[dtype]
-    if series.dtype == target:
-        return series.alias(column)
-    if target != pl.Utf8 and series.dtype == pl.Utf8:
-        series = series.str.strip_chars().replace("", None)
-    try:
-        if target == pl.Int64 and series.dtype in (pl.Float32, pl.Float64):
-            series = series.fill_nan(None)
-        return series.cast(target, strict=True).alias(column)
-    except (pl.exceptions.InvalidOperationError, pl.exceptions.ComputeError):
-        raise MapError(gpkg, f"values of type {series.dtype} cannot be read as {dtype}",
-                       layer=layer, column=column, expected=dtype) from None
-
-
-@lru_cache(maxsize=16)
-def _transformer(source: str, target: str) -> pyproj.Transformer:
-    return pyproj.Transformer.from_crs(source, target, always_xy=True)
-
-
-@lru_cache(maxsize=16)
-def _same_crs(a: str, b: str) -> bool:
-    crs_a, crs_b = pyproj.CRS.from_user_input(a), pyproj.CRS.from_user_input(b)
-    return crs_a.equals(crs_b, ignore_axis_order=True)
-
-
-# -------------------------------------------------------------------------------------- helpers
-
-
-def _as_xy(xy: np.ndarray) -> np.ndarray:
-    """float64[N, 2] view of points given as [N, 2] (or one point [2])."""
-    return np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-
-
-def _ids(table: pl.DataFrame, column: str) -> np.ndarray:
-    """int64 fid references of a column, NO_FID for null."""
-    return table[column].fill_null(NO_FID).to_numpy().astype(np.int64)
-
-
-def _lookup(keys: np.ndarray, query: np.ndarray) -> np.ndarray:
-    """int64[...] index of the first occurrence of each query value in ``keys``, -1 if absent."""
-    query = np.asarray(query, dtype=np.int64)
-    if len(keys) == 0:
-        return np.full(query.shape, -1, dtype=np.int64)
-    unique, first = np.unique(keys, return_index=True)
-    pos = np.minimum(np.searchsorted(unique, query), len(unique) - 1)
-    return np.where((unique[pos] == query) & (query != NO_FID), first[pos], -1).astype(np.int64)
-
-
-def _take(geometry: np.ndarray, rows: np.ndarray, empty: shapely.Geometry) -> np.ndarray:
-    """object[K] geometry[rows], ``empty`` where rows is -1."""
-    out = np.full(len(rows), empty, dtype=object)
-    out[rows >= 0] = geometry[rows[rows >= 0]]
-    return out
-
-
-def _merge_lines(lines: np.ndarray, gpkg: Path) -> np.ndarray:
-    """Baselines as LineStrings: MultiLineStrings are merged; unmergeable ones are an error."""
-    multi = shapely.get_type_id(lines) == shapely.GeometryType.MULTILINESTRING
-    if multi.any():
-        lines[multi] = shapely.line_merge(lines[multi])
-        still = shapely.get_type_id(lines) != shapely.GeometryType.LINESTRING
-        if still.any():
-            raise MapError(gpkg, f"{int(still.sum())} baselines are disconnected MultiLineStrings",
-                           layer="baseline_paths", expected="LineString")
-    return lines
-
-
-def _xy_of(points: np.ndarray) -> np.ndarray:
-    """float64[K, 2] coordinates of points, NaN for empty ones."""
-    out = np.full((len(points), 2), np.nan)
-    coords, index = shapely.get_coordinates(points, return_index=True)
-    out[index] = coords
-    return out
-
-
-def _csr(src: np.ndarray, dst: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Adjacency lists of a directed graph as (indptr int64[n+1], indices int64[E])."""
-    order = np.argsort(src, kind="stable")
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=n))]).astype(np.int64)
-    return indptr, dst[order].astype(np.int64)
-
-
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    """Angles wrapped into [-pi, pi)."""
-    return (angle + np.pi) % (2 * np.pi) - np.pi
-
-
-def _neighbours(group: np.ndarray, index: pl.Series, step: int) -> np.ndarray:
-    """int64[L] row of the lane with the same lane group and lane_index + step, -1 if none."""
-    slots = (pl.DataFrame({"g": group, "i": index, "row": np.arange(len(group))})
-             .unique(subset=["g", "i"], keep="first", maintain_order=True))
-    wanted = pl.DataFrame({"g": group, "i": index + step})
-    found = wanted.join(slots, on=["g", "i"], how="left", maintain_order="left")
-    return found["row"].fill_null(-1).to_numpy().astype(np.int64)

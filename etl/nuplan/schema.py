@@ -3,7 +3,7 @@
 The log DDL is nuplan-devkit's (``nuplan/database/nuplan_db_orm``), column for column, as found in
 a database written by the devkit's own test generator (``../shared/fixtures``). Map layers follow
 the devkit's GeoPackage maps (``nuplan/common/maps/nuplan_map``) with the key columns it reads.
-See DESIGN.md §2.
+See docs/architecture.md §6.
 """
 
 from __future__ import annotations
@@ -272,7 +272,7 @@ MAP_LAYERS: dict[str, MapLayer] = {
 #: Key of the `meta` row whose value is the projected (metre) CRS, e.g. "EPSG:32611".
 PROJECTED_CRS_KEY = "projectedCoordSystem"
 
-#: Layers whose union is the drivable area (DESIGN §2).
+#: Layers whose union is the drivable area (docs/architecture.md §6).
 DRIVABLE_LAYERS = ("road_segments", "intersections", "generic_drivable_areas", "carpark_areas")
 
 # Enumerations used by the devkit (nuplan/common/maps/maps_datatypes.py), values of the

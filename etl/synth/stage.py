@@ -1,10 +1,10 @@
 """`flora synth`: synthetic nuPlan-format logs and maps, the pipeline's embedded default data.
 
-For each location (``synth.locations``) one town is built (`etl.synth_map`) and written as a
-nuPlan GeoPackage map (`etl.nuplan_map_writer`; geometry stored in WGS84 like the released
-maps, with the UTM zone as ``projectedCoordSystem``). Then N logs are simulated
-(`etl.synth_traffic`), tagged (`etl.synth_tags`) and written as nuPlan log databases
-(`etl.nuplan_db_writer`): 8-byte tokens, µs timestamps, 20 Hz lidar_pc frames, ego at the rear
+For each location (``synth.locations``) one town is built (`etl.synth.towns`) and written as a
+nuPlan GeoPackage map (`etl.synth.layers`, `etl.nuplan.map_writer`; geometry stored in WGS84
+like the released maps, with the UTM zone as ``projectedCoordSystem``). Then N logs are
+simulated (`etl.synth.traffic`), tagged (`etl.synth.tags`) and written as nuPlan log databases
+(`etl.nuplan.db_writer`): 8-byte tokens, µs timestamps, 20 Hz lidar_pc frames, ego at the rear
 axle with body-frame velocity/acceleration, agents as lidar_box ⋈ track ⋈ category, traffic
 lights per frame, 20 s scenes with roadblock ids, scenario tags with real nuPlan names.
 
@@ -28,9 +28,11 @@ from common.atomic import write_json
 from etl.nuplan import schema
 from etl.nuplan.db_writer import write_log
 from etl.nuplan.map_writer import write_map
-from etl.synth.network import LOCATIONS, build_network, to_layers
+from etl.synth.actors import DT
+from etl.synth.layers import to_layers
 from etl.synth.tags import detect_tags
-from etl.synth.traffic import DT, simulate
+from etl.synth.towns import LOCATIONS, build_network
+from etl.synth.traffic import simulate
 
 logger = logging.getLogger(__name__)
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
+from etl.synth.actors import DT, EGO_FRONT, EGO_REAR, EGO_WIDTH, SimResult
 from etl.synth.network import RoadNetwork
-from etl.synth.traffic import DT, EGO_FRONT, EGO_REAR, EGO_WIDTH, SimResult
 
 HORIZON = 80  # frames (4 s at 20 Hz), the window a tag describes
 

@@ -14,8 +14,9 @@ from typer.testing import CliRunner
 
 from common.errors import BadLogError, SchemaError
 from etl.nuplan import schema
-from etl.nuplan.db import READ_COLUMNS, find_gaps, read_log, read_log_meta, summarize
+from etl.nuplan.db import READ_COLUMNS, find_gaps, read_log, read_log_meta
 from etl.nuplan.db_writer import LogWriteError, make_tokens, write_log
+from etl.nuplan.log import summarize
 from pipeline.cli import app
 
 # The devkit fixture lives in ../shared (next to the repo), on purpose: it was written by

@@ -13,10 +13,10 @@ import shapely
 from common.config import load_config
 from etl.nuplan.db import read_log
 from etl.nuplan.maps import load_map
-from etl.synth.network import LOCATIONS, build_network
+from etl.synth.actors import EGO_FRONT, EGO_REAR, EGO_WIDTH
 from etl.synth.stage import build_log_tables, run
 from etl.synth.tags import NUPLAN_SCENARIO_TAGS
-from etl.synth.traffic import EGO_FRONT, EGO_REAR, EGO_WIDTH
+from etl.synth.towns import LOCATIONS, build_network
 
 REPO = Path(__file__).resolve().parents[2]
 MAPS = ["us-nv-las-vegas-strip", "us-pa-pittsburgh-hazelwood"]

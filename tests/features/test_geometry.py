@@ -22,8 +22,8 @@ from shapely.geometry import LineString, box
 from etl.nuplan.map_writer import write_map
 from etl.nuplan.maps import NuPlanMap, load_map
 from etl.nuplan.schema import INTERSECTION_TYPES, STOP_POLYGON_TYPES, TURN_TYPES
-from etl.synth.network import build_network
 from etl.synth.stage import write_maps
+from etl.synth.towns import build_network
 from features.geometry import REGION_CAPS_M, STOP_KINDS, MapIndex
 
 TOWN = "us-nv-las-vegas-strip"
