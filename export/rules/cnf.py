@@ -16,7 +16,8 @@ class CNFLimits:
     """Caps of the tree → CNF conversion (distributing ∨ over ∧ can grow exponentially).
 
     ``max_clauses`` / ``max_literals`` bound every intermediate CNF; ``max_pairs`` bounds the
-    clause pairs one distribution step may form (the work), so a blow-up stops within ~0.1 s.
+    clause pairs one distribution step may form (the work), so a blow-up stops early
+    (docs/tuning.md, "CNF distribution cap").
     """
 
     max_clauses: int = 5000

@@ -29,7 +29,8 @@ SCHEMA_PATH = Path(__file__).with_name("rules.schema.json")
 
 
 class RulesSchemaError(ValueError):
-    """A rules document that does not follow export/rules.schema.json (message: file + pointer)."""
+    """A rules document that does not follow export/rules/rules.schema.json (message: file +
+    JSON pointer)."""
 
 
 def _predicate_entries(
@@ -158,8 +159,8 @@ _OPS = ("pred", "not", "G", "F", "and", "or")
 def _formula_problem(node: Any) -> tuple[list[Any], str] | None:
     """The first violation of ``$defs/formula`` in a tree (path, message), found iteratively:
     the same rules as the schema, in linear time without recursion limits (a member's tree has
-    thousands of nodes; jsonschema takes ~60 µs a node). `validate(..., exhaustive=True)` runs
-    the schema itself, and the tests check that both agree."""
+    thousands of nodes; docs/tuning.md, "Formula tree validation"). `validate(...,
+    exhaustive=True)` runs the schema itself, and the tests check that both agree."""
     stack: list[tuple[Any, list[Any]]] = [(node, [])]
     while stack:
         x, path = stack.pop()
@@ -216,7 +217,7 @@ def _schema_problem(doc: Any) -> tuple[list[Any], str, str, int] | None:
 def validate(
     doc: Any, source: str | os.PathLike = "<rules document>", exhaustive: bool = False
 ) -> None:
-    """Check ``doc`` against export/rules.schema.json; raise `RulesSchemaError` naming
+    """Check ``doc`` against export/rules/rules.schema.json; raise `RulesSchemaError` naming
     ``source`` and the JSON pointer of the problem. The formula trees are checked by
     `_formula_problem` (the schema's ``$defs/formula``, fast) unless ``exhaustive``."""
     stubbed, trees = doc, []

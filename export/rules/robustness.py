@@ -61,7 +61,8 @@ def _eval(
         if op == "pred":
             name = _node_key(node)
             if name not in values:
-                name = node["name"]  # plain values: one θ for every member's atom (DESIGN §6)
+                # plain values: one θ for every member's atom (docs/architecture.md §5)
+                name = node["name"]
             if name not in values:
                 raise KeyError(
                     f"robustness: no values for predicate {name!r} (given: {sorted(values)})"
