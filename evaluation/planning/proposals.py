@@ -1,4 +1,4 @@
-"""Candidate trajectories for the scorers to choose from (DESIGN §7).
+"""Candidate trajectories for the scorers to choose from (docs/method.md §6).
 
 Two proposers, both vectorised over candidates; the IDM integration, sequential in time by
 nature, is a compiled loop (`_idm_steps`, numba):
@@ -100,11 +100,9 @@ def _project_near(
     """(s, lateral) [Q] of points flat [Q, 2] on the polyline xy [K, 2]: the nearer foot on
     the segments before and after each point's nearest vertex (the first on a tie).
 
-    The nearest vertex by a full scan of the K ≈ 100–300 vertices: for 4,800 points this is
-    1.4 ms per call against 3.3–3.6 ms for the cKDTree query and numpy foot computation it
-    replaced (measured; a scan that skips vertices by the triangle inequality was slower).
-    A repeat of the previous point copies its result (24–68 % of the agents' steps in the
-    synthetic scenes stand still)."""
+    The nearest vertex by a full scan of the K ≈ 100–300 vertices, faster here than a cKDTree
+    query. A repeat of the previous point copies its result: standing agents repeat their
+    position (docs/tuning.md, "Nearest vertex by a full scan")."""
     q, n, last = flat.shape[0], xy.shape[0], s.shape[0] - 2
     out_s, out_lat = np.zeros(q), np.zeros(q)
     for i in range(q):
@@ -244,8 +242,8 @@ def _idm_rollout(
 def _idm_steps(s, v, acc, target, in_corridor, back_s, v_ag, stop_s, light, dt):
     """The IDM integration of `_idm_rollout` in place on s, v, acc [N, T] (step 0 set),
     compiled: a sequential loop over T of a few scalar operations per (proposal, agent) and
-    (proposal, stop line), where numpy paid ~40 array calls per step (5.6 of 14 ms per
-    re-plan of the ER closed loop, benchmarks/bench_simulation.py).
+    (proposal, stop line), which numpy paid for in array calls per step (docs/tuning.md,
+    "Compiled IDM integration").
 
     in_corridor [T, N, A], back_s / v_ag [T, A]: agents' rear arc length and speed along the
     line; stop_s [L], light [T, L] status codes of the stop lines. The leader is the nearest

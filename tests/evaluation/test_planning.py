@@ -255,7 +255,7 @@ def test_closed_loop_stops_within_nuplans_comfort_bounds(index) -> None:
     within its 4 m/s³ braking and 2.5 m/s³ release (no emergency), releases the brake as it
     slows (|a| ≤ √(2 J v)), and the read jerk is under 0.9 of the bound."""
     from evaluation import metrics as M
-    from evaluation.planning.simulator import BRAKE_JERK_MPS3, JERK_LIMIT_MPS3
+    from evaluation.planning.tracker import BRAKE_JERK_MPS3, JERK_LIMIT_MPS3
 
     steps = 200
     lead = car(np.full(steps + T, -20.0), np.full(steps + T, LEFT_Y))
@@ -273,7 +273,7 @@ def test_closed_loop_starts_with_the_wheels_of_the_logged_yaw_rate(index) -> Non
     """On the left-turn connector (radius 11.75 m) at 5 m/s, ω = v / R: the wheels start at
     atan(L / R), not straight (straight wheels mid-turn turned at the rate limit in the first
     steps, a yaw-acceleration spike)."""
-    from evaluation.planning.simulator import WHEELBASE_M
+    from evaluation.planning.bicycle import WHEELBASE_M
 
     r_turn, v = 11.75, 5.0
     a = np.radians(-60.0)  # a third of the way round the arc centred on (-10, 10)
