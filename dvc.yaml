@@ -8,9 +8,20 @@ stages:
       - etl/nuplan/db_writer.py
       - etl/nuplan/map_writer.py
       - etl/nuplan/schema.py
+      - etl/synth/actors.py
+      - etl/synth/director.py
+      - etl/synth/driver_model.py
+      - etl/synth/lane_changes.py
+      - etl/synth/layers.py
+      - etl/synth/lights.py
       - etl/synth/network.py
+      - etl/synth/pedestrians.py
+      - etl/synth/recording.py
+      - etl/synth/right_of_way.py
+      - etl/synth/routes.py
       - etl/synth/stage.py
       - etl/synth/tags.py
+      - etl/synth/towns.py
       - etl/synth/traffic.py
     params:
       - synth
@@ -26,15 +37,32 @@ stages:
       - common/atomic.py
       - common/pool.py
       - etl/nuplan/db.py
+      - etl/nuplan/gpkg.py
+      - etl/nuplan/log.py
+      - etl/nuplan/map_arrays.py
       - etl/nuplan/maps.py
       - etl/nuplan/schema.py
       - etl/scenarios.py
       - features/catalogue.py
       - features/etl.py
       - features/geometry/__init__.py
+      - features/geometry/chains.py
+      - features/geometry/constants.py
+      - features/geometry/grids.py
+      - features/geometry/index.py
+      - features/geometry/kernels.py
+      - features/geometry/kit.py
+      - features/geometry/results.py
       - features/predicates/__init__.py
+      - features/predicates/library.py
+      - features/predicates/terms.py
       - features/scenes.py
-      - features/signals.py
+      - features/signals/__init__.py
+      - features/signals/agents.py
+      - features/signals/compute.py
+      - features/signals/ego.py
+      - features/signals/road.py
+      - features/signals/scene.py
       - features/tensors.py
     params:
       - etl
@@ -49,17 +77,34 @@ stages:
       - common/atomic.py
       - common/pool.py
       - etl/nuplan/db.py
+      - etl/nuplan/gpkg.py
+      - etl/nuplan/log.py
+      - etl/nuplan/map_arrays.py
       - etl/nuplan/maps.py
       - etl/nuplan/schema.py
       - etl/scenarios.py
       - features/catalogue.py
       - features/etl.py
       - features/geometry/__init__.py
+      - features/geometry/chains.py
+      - features/geometry/constants.py
+      - features/geometry/grids.py
+      - features/geometry/index.py
+      - features/geometry/kernels.py
+      - features/geometry/kit.py
+      - features/geometry/results.py
       - features/negatives.py
       - features/perturbations.py
       - features/predicates/__init__.py
+      - features/predicates/library.py
+      - features/predicates/terms.py
       - features/scenes.py
-      - features/signals.py
+      - features/signals/__init__.py
+      - features/signals/agents.py
+      - features/signals/compute.py
+      - features/signals/ego.py
+      - features/signals/road.py
+      - features/signals/scene.py
       - features/tensors.py
     params:
       - etl
@@ -75,6 +120,9 @@ stages:
         - data/negatives
         - features/catalogue.py
         - features/predicates/__init__.py
+        - features/predicates/layer.py
+        - features/predicates/library.py
+        - features/predicates/terms.py
         - features/tensors.py
         - training/auroc.py
         - training/checkpoint.py
@@ -100,10 +148,25 @@ stages:
         - export/graph.py
         - export/onnx.py
         - export/rules/__init__.py
+        - export/rules/atoms.py
+        - export/rules/cnf.py
+        - export/rules/document.py
+        - export/rules/extract.py
+        - export/rules/fidelity.py
+        - export/rules/formula.py
+        - export/rules/qm.py
+        - export/rules/robustness.py
+        - export/rules/ruleset.py
+        - export/rules/sat.py
+        - export/rules/simplification.py
+        - export/rules/text.py
         - export/session.py
         - export/stage.py
         - features/catalogue.py
         - features/predicates/__init__.py
+        - features/predicates/layer.py
+        - features/predicates/library.py
+        - features/predicates/terms.py
         - features/tensors.py
         - training/checkpoint.py
         - training/sln.py
@@ -147,25 +210,68 @@ stages:
       - common/atomic.py
       - common/pool.py
       - etl/nuplan/db.py
+      - etl/nuplan/gpkg.py
+      - etl/nuplan/log.py
+      - etl/nuplan/map_arrays.py
       - etl/nuplan/maps.py
       - etl/nuplan/schema.py
       - evaluation/baselines/critic.py
       - evaluation/baselines/expert_rules.py
       - evaluation/metrics/__init__.py
+      - evaluation/metrics/boxes.py
+      - evaluation/metrics/collisions.py
+      - evaluation/metrics/comfort.py
+      - evaluation/metrics/compliance.py
+      - evaluation/metrics/definitions.py
+      - evaluation/metrics/ego.py
+      - evaluation/metrics/map_queries.py
+      - evaluation/metrics/route.py
+      - evaluation/metrics/scenario.py
+      - evaluation/metrics/score.py
+      - evaluation/planning/agents.py
+      - evaluation/planning/bicycle.py
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
+      - evaluation/planning/tracker.py
       - evaluation/scorers.py
       - evaluation/stage.py
       - export/graph.py
       - export/onnx.py
       - export/rules/__init__.py
+      - export/rules/atoms.py
+      - export/rules/cnf.py
+      - export/rules/document.py
+      - export/rules/extract.py
+      - export/rules/fidelity.py
+      - export/rules/formula.py
+      - export/rules/qm.py
+      - export/rules/robustness.py
+      - export/rules/ruleset.py
+      - export/rules/sat.py
+      - export/rules/simplification.py
+      - export/rules/text.py
       - export/scorer.py
       - export/session.py
       - features/catalogue.py
       - features/geometry/__init__.py
+      - features/geometry/chains.py
+      - features/geometry/constants.py
+      - features/geometry/grids.py
+      - features/geometry/index.py
+      - features/geometry/kernels.py
+      - features/geometry/kit.py
+      - features/geometry/results.py
       - features/predicates/__init__.py
+      - features/predicates/layer.py
+      - features/predicates/library.py
+      - features/predicates/terms.py
       - features/scenes.py
-      - features/signals.py
+      - features/signals/__init__.py
+      - features/signals/agents.py
+      - features/signals/compute.py
+      - features/signals/ego.py
+      - features/signals/road.py
+      - features/signals/scene.py
       - training/checkpoint.py
       - training/sln.py
     params:
@@ -187,26 +293,69 @@ stages:
       - common/atomic.py
       - common/pool.py
       - etl/nuplan/db.py
+      - etl/nuplan/gpkg.py
+      - etl/nuplan/log.py
+      - etl/nuplan/map_arrays.py
       - etl/nuplan/maps.py
       - etl/nuplan/schema.py
       - evaluation/baselines/critic.py
       - evaluation/baselines/expert_rules.py
       - evaluation/metrics/__init__.py
+      - evaluation/metrics/boxes.py
+      - evaluation/metrics/collisions.py
+      - evaluation/metrics/comfort.py
+      - evaluation/metrics/compliance.py
+      - evaluation/metrics/definitions.py
+      - evaluation/metrics/ego.py
+      - evaluation/metrics/map_queries.py
+      - evaluation/metrics/route.py
+      - evaluation/metrics/scenario.py
+      - evaluation/metrics/score.py
+      - evaluation/planning/agents.py
+      - evaluation/planning/bicycle.py
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
+      - evaluation/planning/tracker.py
       - evaluation/report.py
       - evaluation/scorers.py
       - evaluation/stage.py
       - export/graph.py
       - export/onnx.py
       - export/rules/__init__.py
+      - export/rules/atoms.py
+      - export/rules/cnf.py
+      - export/rules/document.py
+      - export/rules/extract.py
+      - export/rules/fidelity.py
+      - export/rules/formula.py
+      - export/rules/qm.py
+      - export/rules/robustness.py
+      - export/rules/ruleset.py
+      - export/rules/sat.py
+      - export/rules/simplification.py
+      - export/rules/text.py
       - export/scorer.py
       - export/session.py
       - features/catalogue.py
       - features/geometry/__init__.py
+      - features/geometry/chains.py
+      - features/geometry/constants.py
+      - features/geometry/grids.py
+      - features/geometry/index.py
+      - features/geometry/kernels.py
+      - features/geometry/kit.py
+      - features/geometry/results.py
       - features/predicates/__init__.py
+      - features/predicates/layer.py
+      - features/predicates/library.py
+      - features/predicates/terms.py
       - features/scenes.py
-      - features/signals.py
+      - features/signals/__init__.py
+      - features/signals/agents.py
+      - features/signals/compute.py
+      - features/signals/ego.py
+      - features/signals/road.py
+      - features/signals/scene.py
       - training/checkpoint.py
       - training/sln.py
     params:

@@ -22,7 +22,8 @@ import torch
 from export import onnx as onnx_export
 from export import rules
 from features.catalogue import SIGNAL_NAMES
-from features.predicates import NAMES, PredicateLayer
+from features.predicates import NAMES
+from features.predicates.layer import PredicateLayer
 from training.sln import ScoringLogicNetwork
 
 

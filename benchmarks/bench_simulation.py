@@ -39,7 +39,8 @@ def _sln_dir(cfg, typ: str) -> Path:
 
     from export import onnx as onnx_export
     from features.catalogue import SIGNAL_NAMES
-    from features.predicates import PredicateLayer, predicate_names
+    from features.predicates import predicate_names
+    from features.predicates.layer import PredicateLayer
     from training.sln import ScoringLogicNetwork
 
     names = predicate_names(cfg.predicates, typ)

@@ -21,7 +21,8 @@ from torch import nn
 
 from common.allocator import retain_freed_memory
 from features.catalogue import NUM_SIGNALS, SIGNAL_NAMES
-from features.predicates import ACTION_NAMES, CONDITION_NAMES, PredicateLayer
+from features.predicates import ACTION_NAMES, CONDITION_NAMES
+from features.predicates.layer import PredicateLayer
 from training.sln import ScoringLogicNetwork, pair_indices
 from training.train import tighten_
 

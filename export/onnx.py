@@ -46,7 +46,7 @@ SHIFT_FREE_MAX_HARDNESS = 40.0  # e^{±h·x} for x ∈ [−1, 1]: sums of 80 ter
 
 
 class _PredicateGraph(_Nodes):
-    """The predicate layer (`features.predicates.PredicateLayer`: rows a·s + c + b·θ, the
+    """The predicate layer (`features.predicates.layer.PredicateLayer`: rows a·s + c + b·θ, the
     general predicates' min over a clause's terms and max over clauses, tanh) as ONNX
     nodes: signals [N, T, S] → ``x_rev`` [M, T', P, N], time reversed (index T − 1 is t = 0),
     each member's clamped θ folded into constants. The predicates lie in the layer's
@@ -76,7 +76,7 @@ class _PredicateGraph(_Nodes):
     def applies(model: ScoringLogicNetwork) -> bool:
         """The catalogue's predicate layer with one θ per member (a shared θ, or a stand-in
         layer, goes through torch.export of the training graph instead)."""
-        from features.predicates import PredicateLayer
+        from features.predicates.layer import PredicateLayer
 
         layer = model.predicates
         return isinstance(layer, PredicateLayer) and layer.members == model.members

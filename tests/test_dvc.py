@@ -68,7 +68,7 @@ def test_the_tensor_readers_do_not_depend_on_the_etl_code() -> None:
     shared = ("features/tensors.py", "features/catalogue.py", "features/predicates")
     etl_code = {p for p in code_deps(ENTRY["etl"])
                 if p.startswith(("etl/", "features/")) and not p.startswith(shared)}
-    assert {"etl/nuplan/db.py", "features/signals.py", "features/scenes.py"} <= etl_code
+    assert {"etl/nuplan/db.py", "features/signals/compute.py", "features/scenes.py"} <= etl_code
     for stage in ("train", "export", "critic"):
         assert not code_deps(ENTRY[stage]) & etl_code, stage
     geometry = {p for p in code_deps(ENTRY["etl"]) if p.startswith("features/geometry")}

@@ -18,7 +18,7 @@ import torch
 
 from common.config import FloraConfig
 from features.catalogue import SIGNAL_NAMES
-from features.predicates import PredicateLayer
+from features.predicates.layer import PredicateLayer
 from training.sln import ScoringLogicNetwork
 
 CHECKPOINT_VERSION = 1

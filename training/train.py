@@ -26,7 +26,8 @@ import torch
 
 from common.config import FloraConfig
 from features.catalogue import SIGNAL_NAMES
-from features.predicates import PredicateLayer, predicate_names
+from features.predicates import predicate_names
+from features.predicates.layer import PredicateLayer
 from features.tensors import read_windows
 from training.auroc import auroc
 from training.checkpoint import save_checkpoint

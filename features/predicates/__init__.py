@@ -6,13 +6,11 @@
              lookups (get, select, manifest_entries, predicate_names); needs no torch
     layer    `PredicateLayer`: the vectorised, ONNX-exportable torch evaluation of a subset
 
-`PredicateLayer` is loaded on first use (module ``__getattr__``), so that importing the
-catalogue through this package does not import torch.
+The package re-exports the catalogue, not the layer: importing names or manifest entries
+does not import torch (`features.predicates.layer` does).
 """
 
 from __future__ import annotations
-
-from typing import TYPE_CHECKING, Any
 
 from features.predicates.library import (
     ACT,
@@ -41,9 +39,6 @@ from features.predicates.terms import (
 )
 from features.predicates.terms import _p as _p
 
-if TYPE_CHECKING:
-    from features.predicates.layer import PredicateLayer
-
 __all__ = [
     "ACT",
     "ACTIONS",
@@ -57,7 +52,6 @@ __all__ = [
     "NAMES",
     "Predicate",
     "PredicateDefinitionError",
-    "PredicateLayer",
     "Term",
     "Theta",
     "UnknownPredicateError",
@@ -69,10 +63,3 @@ __all__ = [
     "th",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    if name == "PredicateLayer":
-        from features.predicates.layer import PredicateLayer
-
-        return PredicateLayer
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

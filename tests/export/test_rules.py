@@ -372,7 +372,7 @@ def test_rules_json_round_trip_and_schema_errors(tmp_path: Path) -> None:
 
 def test_catalogue_predicates_thetas_units_and_show_text() -> None:
     from features.catalogue import SIGNAL_NAMES
-    from features.predicates import PredicateLayer
+    from features.predicates.layer import PredicateLayer
 
     names = ["SafeTTC", "Comfortable", "TrafficLightRed", "InDrivable"]
     layer = PredicateLayer(names, SIGNAL_NAMES, members=2)
@@ -546,7 +546,7 @@ def test_members_with_different_theta_do_not_contradict_each_other() -> None:
     """F p at θ₀ and G ¬p at θ₁ are two propositions: members that force them are not a
     contradiction when their θ differ, and are one when the θ agree."""
     from features.catalogue import SIGNAL_NAMES
-    from features.predicates import PredicateLayer
+    from features.predicates.layer import PredicateLayer
 
     names = ["SafeTTC", "Comfortable"]
     layer = PredicateLayer(names, SIGNAL_NAMES, members=2)
@@ -580,7 +580,7 @@ def test_a_monotone_predicate_orders_the_members_atoms() -> None:
     of two members forcing F SafeTTC the higher θ's rule remains, and F SafeTTC at a low θ with
     ¬F SafeTTC at a high one holds, where the other way round is ⊥."""
     from features.catalogue import SIGNAL_NAMES
-    from features.predicates import PredicateLayer
+    from features.predicates.layer import PredicateLayer
 
     names = ["SafeTTC", "Comfortable"]
     layer = PredicateLayer(names, SIGNAL_NAMES, members=2)

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from features.catalogue import SIGNAL_INDEX, SIGNAL_NAMES
-from features.predicates import PredicateLayer
+from features.predicates.layer import PredicateLayer
 from training.sln import ScoringLogicNetwork
 
 REPO = Path(__file__).resolve().parents[2]
@@ -190,7 +190,7 @@ def test_the_deployed_graph_computes_the_trained_function(
     crisp graph on the same predicates (`crisp_scorer`) is the network in hard mode, with
     DESIGN's reading and with switched-off literals and the ∧ threshold."""
     from export.onnx import _export_scorer, _LogicGraph, crisp_scorer, session
-    from features.predicates import PredicateLayer
+    from features.predicates.layer import PredicateLayer
 
     pool = ["InDrivable", "SafeTTC", "Comfortable", "TrafficLightRed", "LeadClose", "EgoFast",
             "EgoStopped", "NoCollision", "SpeedLimit", "SmoothSteering", "InIntersection"]

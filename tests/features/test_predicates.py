@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from common.config import PredicatesConfig, load_config
 from features import predicates as P
 from features.catalogue import NUM_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES
+from features.predicates.layer import PredicateLayer
 
 REPO = Path(__file__).resolve().parents[2]
 PAIRS = [pytest.param(p, id=p.name) for p in P.CATALOGUE]
@@ -37,15 +38,15 @@ def _signals(*rows: dict[str, float], order: tuple[str, ...] = SIGNAL_NAMES) -> 
 
 def _value(name: str, **signals: float) -> float:
     """A predicate's value at init θ, through the layer."""
-    return P.PredicateLayer([name])(_signals(signals))[0, 0, 0].item()
+    return PredicateLayer([name])(_signals(signals))[0, 0, 0].item()
 
 
-_FULL: dict[str, P.PredicateLayer] = {}
+_FULL: dict[str, PredicateLayer] = {}
 
 
-def _full_layer() -> P.PredicateLayer:
+def _full_layer() -> PredicateLayer:
     if "all" not in _FULL:
-        _FULL["all"] = P.PredicateLayer(P.NAMES)
+        _FULL["all"] = PredicateLayer(P.NAMES)
     return _FULL["all"]
 
 
@@ -120,7 +121,7 @@ def test_documented_examples_have_the_right_sign(pred: P.Predicate) -> None:
     ref_true = pred.value({k: torch.tensor(v) for k, v in pred.true_example.items()}).item()
     ref_false = pred.value({k: torch.tensor(v) for k, v in pred.false_example.items()}).item()
     assert ref_true > 0.2 and ref_false < -0.2, (ref_true, ref_false)
-    out = P.PredicateLayer([pred.name])(_signals(pred.true_example, pred.false_example))
+    out = PredicateLayer([pred.name])(_signals(pred.true_example, pred.false_example))
     assert out[0, :, 0].tolist() == pytest.approx([ref_true, ref_false], abs=1e-6)
 
 
@@ -139,7 +140,7 @@ def test_known_answers() -> None:
 
 
 def test_can_stop_is_smooth_and_safe_at_standstill() -> None:
-    layer = P.PredicateLayer(["CanStop", "CanDecelerateNormal"])
+    layer = PredicateLayer(["CanStop", "CanDecelerateNormal"])
     x = _signals({"stop_line_ahead": 5.0, "speed": 0.0, "lead_gap": 5.0, "lead_rel_speed": 0.0},
                  {"stop_line_ahead": 5.0, "speed": 20.0, "lead_gap": 5.0, "lead_rel_speed": -20.0},
                  {"stop_line_ahead": 100.0, "speed": 30.0, "lead_gap": 100.0,
@@ -156,7 +157,7 @@ def test_layer_matches_the_reference_definitions() -> None:
     x = torch.randn(4, 16, NUM_SIGNALS, generator=gen) * 20
     names = list(P.NAMES)
     random.Random(0).shuffle(names)
-    layer = P.PredicateLayer(names)
+    layer = PredicateLayer(names)
     with torch.no_grad():  # some θ away from init
         layer.theta_raw.copy_(layer.theta_lo + torch.rand(len(layer.theta_names), generator=gen)
                               * (layer.theta_hi - layer.theta_lo))
@@ -173,10 +174,10 @@ def test_signal_order_is_taken_from_the_caller() -> None:
     random.Random(3).shuffle(order)
     x = torch.randn(2, 5, NUM_SIGNALS) * 10
     perm = [SIGNAL_INDEX[s] for s in order]
-    same = P.PredicateLayer(P.NAMES, signal_names=order)(x[..., perm])
+    same = PredicateLayer(P.NAMES, signal_names=order)(x[..., perm])
     torch.testing.assert_close(same, _full_layer()(x))
     with pytest.raises(ValueError, match="lacks \\['ttc'\\]"):
-        P.PredicateLayer(["SafeTTC"], signal_names=["speed"])
+        PredicateLayer(["SafeTTC"], signal_names=["speed"])
 
 
 @settings(max_examples=60, deadline=None)
@@ -189,7 +190,7 @@ def test_values_are_finite_and_bounded_for_any_finite_signals(values: list[float
                                                               frac: float) -> None:
     steps = len(values) // NUM_SIGNALS
     x = torch.tensor(values[: steps * NUM_SIGNALS]).reshape(1, steps, NUM_SIGNALS)
-    layer = P.PredicateLayer(P.NAMES)
+    layer = PredicateLayer(P.NAMES)
     with torch.no_grad():
         layer.theta_raw.copy_(layer.theta_lo + frac * (layer.theta_hi - layer.theta_lo))
     out = layer(x)
@@ -220,7 +221,7 @@ def test_every_theta_gets_a_gradient_on_unsaturated_inputs(pred: P.Predicate) ->
     x = torch.zeros(1, n, NUM_SIGNALS)
     for s, v in rows.items():
         x[0, :, SIGNAL_INDEX[s]] = v
-    layer = P.PredicateLayer([pred.name])
+    layer = PredicateLayer([pred.name])
     out = layer(x)
     assert (out.abs() < 0.9).any()
     out.sum().backward()
@@ -231,7 +232,7 @@ def test_every_theta_gets_a_gradient_on_unsaturated_inputs(pred: P.Predicate) ->
 
 # ------------------------------------------------------------------------------ θ handling
 def test_theta_is_clamped_to_its_range_and_reported_with_units() -> None:
-    layer = P.PredicateLayer(["SafeTTC", "Comfortable", "TrafficLightRed"])
+    layer = PredicateLayer(["SafeTTC", "Comfortable", "TrafficLightRed"])
     assert layer.theta_names == ("SafeTTC.ttc", "Comfortable.forward", "Comfortable.backward",
                                  "Comfortable.left", "Comfortable.right")
     x = _signals({"ttc": 4.9}, {"ttc": 5.5})
@@ -252,7 +253,7 @@ def test_theta_is_clamped_to_its_range_and_reported_with_units() -> None:
 
 
 def test_clamp_passes_gradient_inside_the_range_only() -> None:
-    layer = P.PredicateLayer(["SafeTTC"])
+    layer = PredicateLayer(["SafeTTC"])
     layer(_signals({"ttc": 3.0})).sum().backward()
     assert layer.theta_raw.grad.item() < 0  # a higher threshold makes ttc = 3 s less safe
     layer.zero_grad()
@@ -265,19 +266,19 @@ def test_clamp_passes_gradient_inside_the_range_only() -> None:
 def test_ensemble_members_have_their_own_theta() -> None:
     names = ["SafeTTC", "ChangeLaneLeft", "CanStop", "NoCollision", "Comfortable", "Stop"]
     x = torch.randn(3, 7, NUM_SIGNALS) * 5
-    plain = P.PredicateLayer(names, members=4)
+    plain = PredicateLayer(names, members=4)
     assert plain.theta_raw.shape == (4, 9)
-    torch.testing.assert_close(plain(x), P.PredicateLayer(names)(x).expand(4, -1, -1, -1))
+    torch.testing.assert_close(plain(x), PredicateLayer(names)(x).expand(4, -1, -1, -1))
 
-    ens = P.PredicateLayer(names, members=4, jitter=0.05, seed=7)
-    again = P.PredicateLayer(names, members=4, jitter=0.05, seed=7)
+    ens = PredicateLayer(names, members=4, jitter=0.05, seed=7)
+    again = PredicateLayer(names, members=4, jitter=0.05, seed=7)
     assert torch.equal(ens.theta_raw, again.theta_raw)
     assert not torch.equal(ens.theta_raw[0], ens.theta_raw[1])
     assert ((ens.theta >= ens.theta_lo) & (ens.theta <= ens.theta_hi)).all()
     out = ens(x)
     assert out.shape == (4, 3, 7, len(names))
     for m in range(4):
-        single = P.PredicateLayer(names)
+        single = PredicateLayer(names)
         with torch.no_grad():
             single.theta_raw.copy_(ens.theta_raw[m])
         torch.testing.assert_close(out[m], single(x))
@@ -286,13 +287,13 @@ def test_ensemble_members_have_their_own_theta() -> None:
     assert grad[1].abs().sum() > 0 and grad[[0, 2, 3]].abs().sum() == 0
     assert len(ens.thetas()["SafeTTC.ttc"]["value"]) == 4
     assert list(ens.state_dict()) == ["theta_raw"]  # the tables are rebuilt from the names
-    restored = P.PredicateLayer(names, members=4)
+    restored = PredicateLayer(names, members=4)
     restored.load_state_dict(ens.state_dict())
     torch.testing.assert_close(restored(x), ens(x))
 
 
 # ------------------------------------------------------------------------------ ONNX
-def _onnx_parity(layer: P.PredicateLayer, tmp_path: Path) -> float:
+def _onnx_parity(layer: PredicateLayer, tmp_path: Path) -> float:
     layer.eval()
     example = torch.randn(2, 80, len(layer.signal_names))
     with warnings.catch_warnings():
@@ -319,14 +320,14 @@ def test_onnx_export_of_a_subset_matches_torch(tmp_path: Path) -> None:
     cfg = load_config(REPO / "params.yaml")
     names = P.predicate_names(cfg.predicates, "stopping")[::-1]
     order = list(SIGNAL_NAMES)[::-1]
-    assert _onnx_parity(P.PredicateLayer(names, signal_names=order), tmp_path) <= 1e-5
-    plain = P.PredicateLayer(["TrafficLightRed", "SafeTTC"])  # no |s|, no composite
+    assert _onnx_parity(PredicateLayer(names, signal_names=order), tmp_path) <= 1e-5
+    plain = PredicateLayer(["TrafficLightRed", "SafeTTC"])  # no |s|, no composite
     assert _onnx_parity(plain, tmp_path) <= 1e-5
 
 
 def test_onnx_export_of_all_83_with_members_matches_torch(tmp_path: Path) -> None:
-    assert _onnx_parity(P.PredicateLayer(P.NAMES), tmp_path) <= 1e-5
-    ens = P.PredicateLayer(P.NAMES, members=3, jitter=0.05)
+    assert _onnx_parity(PredicateLayer(P.NAMES), tmp_path) <= 1e-5
+    ens = PredicateLayer(P.NAMES, members=3, jitter=0.05)
     assert _onnx_parity(ens, tmp_path) <= 1e-5
 
 
@@ -361,7 +362,7 @@ def test_predicate_names_reports_bad_config() -> None:
 def test_all_83_forward_backward_is_vectorised() -> None:
     """P = 83, B = 32, T = 80: a few ms on 2 CPU cores (DESIGN target ~1–3 ms); the bound
     here is loose so that a loaded CI runner passes, but a Python loop over B or T fails."""
-    layer = P.PredicateLayer(P.NAMES)
+    layer = PredicateLayer(P.NAMES)
     x = torch.randn(32, 80, NUM_SIGNALS) * 5
     w = torch.randn(32, 80, 83)
 
@@ -383,7 +384,8 @@ def test_theta_monotone_directions_hold_on_every_input() -> None:
     """The directions `PredicateLayer.theta_monotone` lists (the rules order members' atoms by
     them): raising θ moves every listed predicate the listed way, at random inputs."""
     from features.catalogue import SIGNAL_NAMES
-    from features.predicates import NAMES, PredicateLayer
+    from features.predicates import NAMES
+    from features.predicates.layer import PredicateLayer
 
     layer = PredicateLayer(list(NAMES), SIGNAL_NAMES, members=2)
     direction = layer.theta_monotone()
