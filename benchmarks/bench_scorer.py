@@ -28,8 +28,9 @@ from training.sln import ScoringLogicNetwork
 
 def timeit(fns: dict[str, tuple], repeats: int) -> dict[str, np.ndarray]:
     """ms per call of each ``fns[name] = (fn, every)``, interleaved: round r times each fn
-    whose ``r % every == 0``. The box's speed drifts by ~30 % over minutes (measured), so
-    implementations timed one after another would compare different speeds."""
+    whose ``r % every == 0``. The box's speed drifts over minutes, so implementations timed
+    one after another would compare different speeds
+    (docs/tuning.md, "Interleaved timing in bench_scorer")."""
     out: dict[str, list[float]] = {k: [] for k in fns}
     for fn, _ in fns.values():
         fn()  # warm-up

@@ -83,9 +83,9 @@ def main() -> None:
         scene = log_scene(log, m, f0, steps + horizon, ids, 1.0 / cfg.etl.hz)
         e = log.ego.slice(f0, 1).row(0, named=True)
         ego = EgoState(e["x"], e["y"], e["heading"], e["v_lon"], e["a_lon"], e["yaw_rate"])
-        # warm-up, untimed: the map's lane and region grids are built on first use (~1.7 s
-        # per map, once per process) and the compiled kernels load; a planner pays that at
-        # start-up, not per re-plan
+        # warm-up, untimed: the map's lane and region grids are built on first use (once per
+        # map and process) and the compiled kernels load; a planner pays that at start-up,
+        # not per re-plan (docs/tuning.md, "Warm-up in bench_simulation")
         for scorer in scorers.values():
             warm = SimConfig(**{**sim.__dict__, "steps": 2 * sim.replan_every})
             simulate(scene, ego, scorer, warm, scene.route_mask)

@@ -6,7 +6,7 @@ the same run:
     .venv/bin/python benchmarks/bench_training.py [--steps 10] [--threads 2]
 
 The first row runs with glibc's default malloc settings, the rest after
-`pipeline.allocator.retain_freed_memory()` (what every `flora` command does); the minor
+`common.allocator.retain_freed_memory()` (what every `flora` command does); the minor
 page faults per step show the difference.
 """
 

@@ -3,12 +3,11 @@
 glibc's malloc gives blocks above its mmap threshold (128 KiB, raised dynamically only up to
 the largest block freed so far) straight back to the kernel when they are freed, and trims the
 top of the heap as soon as more than twice that is free. A training step allocates and frees
-~40 tensors of 1–10 MB, so every step page-faults many of them in afresh: 7,000–17,000 minor
-faults and 13–28 ms of system CPU per step (P = 40, M = 10, batch 32) on this 2-core VM,
-against ~50–500 faults and 0.5 ms with this setting (benchmarks/bench_training.py prints the
-faults). The wall-time gain was within the box's noise in the train stages; what it removes is
-a cost that varied from run to run. Keeping freed memory in the process, as jemalloc and
-tcmalloc do by default, is the remedy; the cost is that the process keeps its peak heap.
+~40 tensors of 1–10 MB, so every step page-faulted many of them in afresh: thousands of minor
+faults and a system-CPU cost that varied from run to run (benchmarks/bench_training.py prints
+the faults; docs/tuning.md, "Allocator: keep freed memory in the process"). Keeping freed
+memory in the process, as jemalloc and tcmalloc do by default, is the remedy; the cost is that
+the process keeps its peak heap.
 """
 
 from __future__ import annotations

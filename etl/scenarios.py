@@ -1,6 +1,6 @@
 """Scenarios and windows: nuPlan tags → the 9 scenario types, 80-step windows, log splits.
 
-A window starts at a frame that carries a tag of its type (DESIGN §3). Within each run of
+A window starts at a frame that carries a tag of its type (docs/method.md §1). Within each run of
 consecutive frames tagged with a type, every ``stride``-th frame starts a window, so that short
 runs still give one. A window must fit inside one gap-free segment of the log. Splits are by
 log, never by window (overlapping windows are correlated).

@@ -1,4 +1,4 @@
-"""`flora report`: the evaluation as one HTML page and one Markdown file (DESIGN §7).
+"""`flora report`: the evaluation as one HTML page and one Markdown file (docs/method.md §6).
 
 Sections: Table II (per type: rule complexity, CLS-NR and CLS-R of every scorer, the logged
 expert), the ablations (proposal count, re-planning rate, proposer), the learned θ (the
@@ -250,7 +250,7 @@ def _speed(doc: _Doc, summary: dict) -> None:
 def _thetas(doc: _Doc, cfg: FloraConfig) -> None:
     doc.heading("Learned θ (Table I)")
     doc.para("The paper's Table I values are not part of this project's inputs; the catalogue's "
-             "initial value and range (features/predicates.py, from PREDICATES.md) stand next to "
+             "initial value and range (features/predicates, docs/method.md §2) stand next to "
              "the learned value: mean over the 10 members, per scenario type.")
     per_type: dict[str, dict[str, float]] = {}
     meta: dict[str, tuple] = {}

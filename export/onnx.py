@@ -1,9 +1,9 @@
 """ONNX export of a trained ensemble: one graph, all M members fused, predicates inside.
 
-``models/<type>/scorer.onnx`` (DESIGN §6 ⚑): input ``signals`` float32 [N, T, S] (N dynamic),
-outputs ``score`` float32 [N] and ``member_scores`` float32 [N, M]; opset 18; metadata_props
-``scenario_type``, ``signal_names`` (JSON list), ``window_steps``, ``hz``, ``schema_version``,
-``training_run_id`` (+ ``predicate_names``, ``members``). A second small graph,
+``models/<type>/scorer.onnx`` (docs/architecture.md §4 ⚑): input ``signals`` float32 [N, T, S]
+(N dynamic), outputs ``score`` float32 [N] and ``member_scores`` float32 [N, M]; opset 18;
+metadata_props ``scenario_type``, ``signal_names`` (JSON list), ``window_steps``, ``hz``,
+``schema_version``, ``training_run_id`` (+ ``predicate_names``, ``members``). A second graph,
 ``predicates.onnx`` (``signals`` → ``predicates`` [N, M, T, P]), lets the runtime explain a
 score with the crisp rules without slowing down scoring.
 
@@ -54,14 +54,12 @@ class _PredicateGraph(_Nodes):
     ``position[p]``; the logic graphs read them through that permutation instead of a
     gather back to the catalogue order.
 
-    * why not torch.export: importing torch.onnx and tracing the layer took ~5 s a type of
-      the export stage; these nodes take milliseconds.
+    * written node by node in milliseconds, not by torch.export, whose import and trace
+      take seconds a type (docs/tuning.md, "ONNX graphs written node by node").
     * the training layer's layout, [S, N·T'] and then [M, rows, N·T']: every row is one
       Gather of that small tensor, scaled there, and meets the members' constants only in
-      the Add that broadcasts it to all members, along the long N·T' axis. Broadcasting a
-      constant over a short inner axis ([M, T', rows, N]) or a 3-D transpose of the signals
-      made the graph ~10 % slower than torch.export's (measured); this one is 5–7 % faster
-      (no gather back to the catalogue order; following, stopping, turn, near_static).
+      the Add that broadcasts it to all members, along the long N·T' axis; no gather back to
+      the catalogue order (the layouts tried: docs/tuning.md, "Predicate graph layout").
     """
 
     prefix = "p"
@@ -158,26 +156,25 @@ class _LogicGraph(_Nodes):
     [M, T', P, N] → ``score`` [N], ``member_scores`` [N, M]. The same function as
     ``model(signals)`` (the export's parity check holds it to 1e−5), written node by node:
 
-    * why not torch.export: tracing the ~700-node member loop took ~20 s a type (9 types:
-      ~3 of the default repro's minutes); these nodes take milliseconds (with
-      `_PredicateGraph`, the whole scorer is written in 0.01–0.02 s; following, measured).
+    * written node by node in milliseconds, not by tracing the ~700-node member loop with
+      torch.export (docs/tuning.md, "ONNX graphs written node by node").
     * constants folded at export: softmaxed gates, tanh of the negation weights, w∧ − w∨.
     * time reversed and first: a reverse cumulative sum is a plain CumSum along axis 1,
-      which onnxruntime runs 3× faster than a triangular MatMul (0.35 vs 1.1 ms for
-      [80, 12450]).
+      which onnxruntime runs faster than a triangular MatMul.
     * member by member through the temporal layers: each member's [T, P, N] block (400 KB
       at N = 15, P = 83) stays in cache through the ~20 elementwise passes, where the whole
       [M, T, P, N] tensor (4 MB) would go to memory on each.
     * broadcasts onnxruntime runs fast: the first layers' gates expanded to [1, 1, P, N]
       (they broadcast over time only), the last layer's sums over time as MatMuls with a row
-      of ones (ReduceSum over that outer axis: ~30 µs a node); together 1.21–1.25× on the
-      trained P = 40 models (measured against the graph without them).
+      of ones, not a ReduceSum over that outer axis.
     * pairs last in the propositional layer ([M, N, C]): its gates broadcast as rows; both
       inputs of every pair come from one Gather along P; the clusters are stored in
       `tree_order`, so every tree level pairs contiguous halves instead of strided slices.
     * no max shift inside the exponentials: predicates and the temporal layers' outputs lie
       in [−1, 1], so for h ≤ 40 e^{±h·x} neither overflows nor leaves float32's normal
       range, and e^{−h·x} = 1 / e^{h·x}.
+
+    The speed of each choice: docs/tuning.md, "Logic graph arrangement".
     """
 
     def __init__(self, model: ScoringLogicNetwork, x: str, steps: int, batch_dim: str,
@@ -211,8 +208,8 @@ class _LogicGraph(_Nodes):
         """`training.sln.Aggregation` of the n inputs along ``axis`` of ``x`` down to one (the
         axis kept, size 1). ``logits`` [..., n − 1, 2]: the gates, their pair axis at
         ``axis`` and size-1 axes where they broadcast against the inputs. A tree whose inputs
-        are stored in `tree_order` pairs contiguous halves (strided slices of the last axis
-        cost ~2× more, measured)."""
+        are stored in `tree_order` pairs contiguous halves, cheaper than strided slices of the
+        last axis (docs/tuning.md, "Logic graph arrangement")."""
 
         def take(start: int, end: int, step: int = 1) -> str:
             return self.op("Slice", x, self.ints([start]), self.ints([end]), self.ints([axis]),
@@ -290,9 +287,8 @@ class _LogicGraph(_Nodes):
             out.append(x)  # [1, P, N]
         x = self.op("Concat", *out, axis=0)  # [M, P, N]
         # propositional layer: every pair j < k, each input through tanh(w)·x, then ∧/∨. Both
-        # inputs in one Gather along P (a Gather along the last axis ran ~8× slower), then
-        # pairs last ([M, N, 2C]): the gates broadcast as rows, which onnxruntime runs ~1.8×
-        # faster than [M, C, 1] columns against [M, C, N] (measured)
+        # inputs in one Gather along P, then pairs last ([M, N, 2C]): the gates broadcast as
+        # rows, which onnxruntime runs fastest (docs/tuning.md, "Logic graph arrangement")
         prop = m.propositional
         neg = torch.tanh(prop.neg).detach().numpy()  # [M, C, 2]
         c = neg.shape[1]
@@ -336,8 +332,9 @@ class _CrispGraph(_LogicGraph):
 
     * members and predicates flattened into the outer axis, [M·P, T', N]: each temporal
       operator runs once, on the rows whose gate selects it, gathered as contiguous blocks
-      (one Gather each, along an inner axis they took ~2 ms), concatenated in that order;
-      the next gather's indices go through the permutation, so no Gather restores it.
+      (one Gather each, along the outer axis: docs/tuning.md, "Crisp graph"), concatenated
+      in that order; the next gather's indices go through the permutation, so no Gather
+      restores it.
     * G and F over t' ≥ t (no CumMin / CumMax op in ONNX): a prefix min / max of the
       reversed sequence in ⌈log₂ T⌉ doubling steps, min(y, y shifted by s) with ±inf padding.
     * a switched-off literal reads as the negated other input of its pair: folded into the
@@ -350,8 +347,8 @@ class _CrispGraph(_LogicGraph):
 
     def _pair(self, a: str, b: str, logits: torch.Tensor) -> str:
         """`training.sln._gated` in hard mode: ∧ (min) where the ∧ logit is ≥ the ∨ one, else
-        ∨ (max), as s·min(s·a, s·b) with s = ±1: exact, and onnxruntime's Where with a
-        broadcast condition ran 15× slower than a Min of the same shape (measured)."""
+        ∨ (max), as s·min(s·a, s·b) with s = ±1: exact, and faster in onnxruntime than a
+        Where with a broadcast condition (docs/tuning.md, "Crisp graph")."""
         s = self.const(_and_sign(logits))
         return self.op("Mul", self.op("Min", self.op("Mul", a, s), self.op("Mul", b, s)), s)
 

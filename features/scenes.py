@@ -1,4 +1,4 @@
-"""Scenes and plans from nuPlan logs: the adapter between `etl.nuplan_db` tables and the array
+"""Scenes and plans from nuPlan logs: the adapter between `etl.nuplan.db` tables and the array
 inputs of `features.signals.signals_for`."""
 
 from __future__ import annotations

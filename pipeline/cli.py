@@ -472,7 +472,7 @@ def score(
         if "signals" not in table.column_names:
             raise ScorerInputError(
                 f"{signals}: no `signals` column (expected the predicate-tensor "
-                f"layout of DESIGN §4)"
+                f"layout of docs/architecture.md §3)"
             )
         x = table.column("signals").combine_chunks().to_numpy_ndarray()[:limit]
         ids = (

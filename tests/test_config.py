@@ -28,7 +28,8 @@ def test_an_out_of_range_override_names_the_file_and_the_field(override, message
 
 
 def test_crisp_off_defaults_to_designs_sign_reading_and_params_sets_it() -> None:
-    assert TrainingConfig().crisp_off == 0.0  # without params: sign(w) everywhere (DESIGN)
+    # without params: sign(w) everywhere (docs/method.md §5)
+    assert TrainingConfig().crisp_off == 0.0
     assert load_config(PARAMS, ["training.crisp_off=0"]).training.crisp_off == 0.0
     assert load_config(PARAMS).training.crisp_off == 0.2
 

@@ -1,7 +1,7 @@
 """AUROC of demonstrations against perturbed plans, shared by training (`training.train`) and
-the neural critic (`evaluation.critic`). A module of its own, with no torch, so that the
-critic's DVC stage does not depend on the SLN's training code: a change there would retrain
-the critics (whose 2-thread training is not bit-reproducible)."""
+the neural critic (`evaluation.baselines.critic_training`). A module of its own, with no
+torch, so that the critic's DVC stage does not depend on the SLN's training code: a change
+there would retrain the critics (whose 2-thread training is not bit-reproducible)."""
 
 from __future__ import annotations
 

@@ -95,8 +95,8 @@ def load_checkpoint(path: Path) -> tuple[ScoringLogicNetwork, dict]:
         hardness=t["hardness"],
         aggregation=t["aggregation"],
         seed=t["seed"],
-        crisp_off=t.get("crisp_off", 0.0),  # checkpoints before it: DESIGN's sign(w) reading
-        crisp_and=t.get("crisp_and", 0.5),  # … and DESIGN's argmax of each ∧/∨ gate
+        crisp_off=t.get("crisp_off", 0.0),  # checkpoints before it: sign(w) (docs/method.md §5)
+        crisp_and=t.get("crisp_and", 0.5),  # … and the argmax of each ∧/∨ gate
     )
     model.load_state_dict(ckpt["state_dict"])
     model.eval()

@@ -1,6 +1,6 @@
 """Scoring Logic Network (SLN): a differentiable temporal-logic formula over predicates.
 
-Read top to bottom against DESIGN §5 / the FLoRA paper:
+Read top to bottom against docs/method.md §3 / the FLoRA paper:
 
     predicates  P_θ(signals)             [M, B, T, P]   values in [-1, 1], θ per member
     temporal    L× {G, F, identity}      [M, B, T, P]   sequence to sequence; last layer: t = 0
@@ -72,8 +72,8 @@ def suffix_soft_max(x: Tensor, h: float, hard: bool = False) -> Tensor:
 def _suffix_hard(x: Tensor, pick) -> Tensor:
     """Exact suffix min / max (``pick``: torch.minimum / maximum) over the last axis in
     ⌈log₂ T⌉ doubling steps, y_t ← pick(y_t, y_{t+s}) for s = 1, 2, 4, …: the same values
-    as torch.cummin / cummax over a flip, 2.5× faster ([10, 40, 64, 80], 2 threads: 9–10
-    against 25 ms; measured)."""
+    as torch.cummin / cummax over a flip, faster
+    (docs/tuning.md, "Hard suffix min / max by doubling")."""
     y = x.clone()
     n, s = x.shape[-1], 1
     while s < n:
@@ -94,9 +94,8 @@ def suffix_soft_min_max(x: Tensor, h: float) -> tuple[Tensor, Tensor]:
 
 def _rcumsum(a: Tensor) -> Tensor:
     """Reverse cumulative sum over the last axis, Σ_{j ≥ t} a_j, as a matmul with a lower-
-    triangular ones matrix. One thread, [10, 32, 40, 80]: 1.1–1.5 ms against 6 ms for
-    flip → cumsum → flip in torch; [10, 15, 83, 80] in onnxruntime: MatMul 1.2 ms, CumSum
-    2.4 ms."""
+    triangular ones matrix: faster than flip → cumsum → flip
+    (docs/tuning.md, "Reverse cumulative sum as a matmul")."""
     n = a.shape[-1]  # built per call (~10 µs; a cached tensor would leak out of ONNX tracing)
     return a @ torch.tril(torch.ones(n, n, dtype=a.dtype, device=a.device))  # [j, t]: j ≥ t
 
@@ -238,8 +237,8 @@ class PropositionalLayer(nn.Module):
     ) -> Tensor:
         # x: [M, B, P] → clusters [M, B, C]
         neg = torch.sign(self.neg) if hard else torch.tanh(self.neg)  # [M, C, 2]
-        # index_select, not x[:, :, j]: its backward (index_add) is 3× faster than advanced
-        # indexing's index_put (measured, [10, 32, 40] → 780 pairs), the same values
+        # index_select, not x[:, :, j]: the same values, a faster backward (index_add, not
+        # index_put; docs/tuning.md, "Pair gathers with index_select")
         a = x.index_select(2, self.j) * neg[:, None, :, 0]
         b = x.index_select(2, self.k) * neg[:, None, :, 1]
         if not hard:
@@ -253,10 +252,10 @@ class PropositionalLayer(nn.Module):
 
     def reads_and(self, and_at: float = 0.5) -> Tensor:
         """[M, C]: the crisp operator of each pair, ∧ where its ∧ weight is ≥ ``and_at``, else
-        ∨ (0.5: the argmax of the gate, DESIGN's reading). A pair the soft network left
-        undecided (w∧ ≈ w∨) mixes min and max; that mix is positive only where the max is,
-        so the ∨ reading is the one the soft pair implies, while its argmax ∧ can be violated
-        on every demonstration (stationary: w∧ = 0.53 made a member ⊥; measured)."""
+        ∨ (0.5: the argmax of the gate, the plain reading of docs/method.md §5). A pair the
+        soft network left undecided (w∧ ≈ w∨) mixes min and max; that mix is positive only
+        where the max is, so the ∨ reading is the one the soft pair implies, while its argmax
+        ∧ can be violated on every demonstration (docs/tuning.md, "training.crisp_and")."""
         if and_at == 0.5:
             return self.gate[..., 0] >= self.gate[..., 1]
         return self.gate[..., 0] - self.gate[..., 1] >= math.log(and_at / (1 - and_at))

@@ -1,11 +1,12 @@
 """`flora train`: Algorithm 1 of the FLoRA paper for one scenario type, tracked in MLflow.
 
-    J = mean score of demonstrations; loss = −J; Adam (lr 1e−4), batch 32
+    J = mean score of demonstrations; loss = −J; Adam, batch 32   (docs/method.md §4)
     after every step:  θ ← θ − α·sign(∂J/∂θ)          (tightening: lowers the score)
                        w∧ ← min(w∧ + β, w_max)          (every aggregation layer's ∧ weight)
     early stop when the selected epoch (``training.select``) has not improved for `patience`
     epochs (with ``select: val_loss``, the paper's: val loss)
 
+The paper's lr, α and β (1e−4, 1e−5, 1e−3) are scaled up in params.yaml (docs/method.md §7).
 Positive-only: the data are demonstrations. Perturbed versions of the val windows
 (`flora negatives`) are used only to measure discrimination (AUROC), never for training.
 Outputs: ``models/<type>/ensemble.pt`` (best epoch) and ``metrics/train/<type>.json`` (with the
@@ -73,7 +74,7 @@ def score(
     model: ScoringLogicNetwork, x: torch.Tensor, batch: int = 64, hard: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Ensemble [W] and member [W, M] scores, evaluated in batches (64: the [M, P, B, T]
-    intermediates stay cache-sized; 2.5× faster per window than 512, measured at P = 50)."""
+    intermediates stay cache-sized; docs/tuning.md, "Evaluation batch of the training loop")."""
     model.eval()
     outs, members = [], []
     for i in range(0, len(x), batch):
@@ -154,12 +155,11 @@ def init_signs_from_data(
 
     With random signs, a member whose aggregation the β step turns into one big ∧ is a dense
     2-CNF over all C(P, 2) pairs of random literals, unsatisfiable (⊥) unless training flips
-    signs; measured on the default run, change_lane's and stationary's members flipped none
-    and all 20 were ⊥. The mean over ``samples`` training windows of each member's last
-    temporal layer (its soft mix at the start) decides; exact zeros keep their random sign.
-    The price: the members' ∨ pairs then read "at most one literal false", which lets a plan
-    that breaks one predicate through, so AUROC can drop (stopping: 0.960 → 0.752; the
-    measurements are in params.yaml). Not the default for that reason.
+    signs. The mean over ``samples`` training windows of each member's last temporal layer
+    (its soft mix at the start) decides; exact zeros keep their random sign. The price: the
+    members' ∨ pairs then read "at most one literal false", which lets a plan that breaks one
+    predicate through, so AUROC can drop. Not the default for that reason (docs/tuning.md,
+    "training.sign_init").
     """
     gen = torch.Generator().manual_seed(seed)
     pick = torch.randperm(len(windows), generator=gen)[:samples].to(windows.device)
@@ -256,9 +256,9 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
 
 def _selection_key(row: dict, select: str, epoch: int) -> tuple[float, float]:
     """(primary, tie-break) of an epoch; the larger is kept. ``val_auroc``: AUROC, ties broken
-    by the val score. AUROC saturates (stationary: 0.992 from epoch 7 on, while its val score
-    rose from −0.30 to +0.04 by epoch 19; measured), and the earliest of the tied epochs is
-    one whose members are negative on every demonstration, i.e. ⊥ rules. ``val_loss``: −loss.
+    by the val score. AUROC saturates, and the earliest of the tied epochs is one whose
+    members are negative on every demonstration, i.e. ⊥ rules (docs/tuning.md,
+    "training.select"). ``val_loss``: −loss.
     Without negatives (AUROC undefined) or val windows, the val score, else the epoch."""
     val = row["val_score"] if np.isfinite(row["val_score"]) else -float("inf")
     primary = row["auroc"] if select == "val_auroc" else val

@@ -156,7 +156,8 @@ def critic_proto(model: torch.nn.Module, steps: int, num_signals: int):
     """The critic network (`build_network`) as an onnx ModelProto, written node by node with
     its weights as constants: ``signals`` [N, T, S] → ``score`` [N]. The same ops as torch's
     forward (Conv with the layers' stride and padding, Gemm for the linear layers); no
-    torch.export, whose torch.onnx import and trace took 3.4–5.8 s a type (measured)."""
+    torch.export, whose torch.onnx import and trace take seconds a type
+    (docs/tuning.md, "ONNX graphs written node by node")."""
     import torch
     from onnx import TensorProto, helper
 

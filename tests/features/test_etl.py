@@ -1,5 +1,5 @@
-"""`flora etl`: Parquet predicate tensors and the manifest (DESIGN §4 layout), determinism,
-resume, and bad logs reported and skipped."""
+"""`flora etl`: Parquet predicate tensors and the manifest (docs/architecture.md §3 layout),
+determinism, resume, and bad logs reported and skipped."""
 
 from __future__ import annotations
 
