@@ -24,8 +24,8 @@ def route_progress_m(index: MapIndex, expert: EgoTrajectory,
     The chain (`expert_roadblock_chain`): the roadblocks (lane groups, lane group connectors)
     the expert centre passed, in order, each with the baseline of the first of its lanes the
     expert was on. So a lane change within a roadblock adds no length, and a lane the expert
-    touched twice is not walked twice (docs/tuning.md, "Expert route progress along
-    roadblocks"). None when no lane could be assigned to the expert (the devkit then scores
+    touched twice is not walked twice (docs/tuning.md, "Route progress along the devkit's
+    roadblock chain"). None when no lane could be assigned to the expert (the devkit then scores
     progress 1).
     """
     chain = expert_roadblock_chain(index, expert)

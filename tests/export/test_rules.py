@@ -1,4 +1,4 @@
-"""Rule extraction (export/rules.py): crisp formula = hard network, CNF simplification,
+"""Rule extraction (export/rules/): crisp formula = hard network, CNF simplification,
 condition→action rules, rules.json schema, text."""
 
 from __future__ import annotations
@@ -147,7 +147,7 @@ def test_an_undecided_pair_reads_or_the_reading_its_positive_soft_value_implies(
 def test_a_switched_off_literal_drops_its_or_pair_from_the_rules() -> None:
     """Fig. 2's pairs under an ∧ aggregation, (G P1 ∨ ¬P2) ∧ (G P1 ∨ F P3) ∧ (¬P2 ∨ F P3),
     with the ¬P2 input of the first pair almost closed (|tanh w| = 0.05): with crisp_off 0.1
-    that pair reads G P1 ∨ ¬G P1 and vanishes from the rules; with crisp_off 0 (DESIGN's
+    that pair reads G P1 ∨ ¬G P1 and vanishes from the rules; with crisp_off 0 (the plain
     sign(w)) it stays."""
     net = _fig2_network()
     with torch.no_grad():
@@ -413,7 +413,7 @@ def test_catalogue_predicates_thetas_units_and_show_text() -> None:
     per_member = x.permute(1, 0, 2, 3).detach().numpy()  # [B, M, T, P], as predicates.onnx
     hard_score, _ = net(sig, hard=True)
     assert np.array_equal(R.evaluate_all(ens, per_member, names), hard_score.detach().numpy())
-    plain = {n: per_member[:, 0, :, i] for i, n in enumerate(names)}  # DESIGN §6: name → values
+    plain = {n: per_member[:, 0, :, i] for i, n in enumerate(names)}  # docs/architecture.md §5: name → values
     assert R.robustness(ens, plain).shape == (len(sig),)  # every member's atom with member 0's
     assert "SafeTTC@m1[θ=3.5 s]" in R.render(ens, doc["ensemble"]["theta"], units)
     R.validate(doc, exhaustive=True)  # the schema takes the member field too

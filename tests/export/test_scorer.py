@@ -188,7 +188,7 @@ def test_the_deployed_graph_computes_the_trained_function(
     export, gives each member's predicates [N, M, T, P]; 11 predicates give 55 clusters, an odd
     count on several tree levels; 1 member and 2 predicates leave nothing to aggregate. The
     crisp graph on the same predicates (`crisp_scorer`) is the network in hard mode, with
-    DESIGN's reading and with switched-off literals and the ∧ threshold."""
+    the plain reading (docs/method.md §5) and with switched-off literals and the ∧ threshold."""
     from export.onnx import _export_scorer, _LogicGraph, crisp_scorer, session
     from features.predicates.layer import PredicateLayer
 

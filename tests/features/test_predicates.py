@@ -6,8 +6,6 @@ from __future__ import annotations
 import json
 import math
 import random
-import statistics
-import time
 import warnings
 from pathlib import Path
 
@@ -358,25 +356,26 @@ def test_predicate_names_reports_bad_config() -> None:
     assert P.predicate_names(subset, "all")[20:] == ["EgoSlow", "EgoFast"]
 
 
-# ------------------------------------------------------------------------------ speed
-def test_all_83_forward_backward_is_vectorised() -> None:
-    """P = 83, B = 32, T = 80: a few ms on 2 CPU cores (DESIGN target ~1–3 ms); the bound
-    here is loose so that a loaded CI runner passes, but a Python loop over B or T fails."""
+# ------------------------------------------------------------------------------ vectorised
+def _graph_nodes(out: torch.Tensor) -> int:
+    """Autograd nodes behind ``out``: the ops the forward ran."""
+    seen, todo = set(), [out.grad_fn]
+    while todo:
+        node = todo.pop()
+        if node is not None and node not in seen:
+            seen.add(node)
+            todo.extend(n for n, _ in node.next_functions)
+    return len(seen)
+
+
+def test_all_83_predicates_are_one_vectorised_pass() -> None:
+    """The layer runs the same ops whatever the batch and window size: no Python loop over
+    windows or steps (its speed is benchmarks/bench_training.py's)."""
     layer = PredicateLayer(P.NAMES)
-    x = torch.randn(32, 80, NUM_SIGNALS) * 5
-    w = torch.randn(32, 80, 83)
-
-    def step() -> float:
-        t0 = time.perf_counter()
-        layer.zero_grad()
-        (layer(x) * w).sum().backward()
-        return time.perf_counter() - t0
-
-    for _ in range(5):
-        step()
-    median = statistics.median(step() for _ in range(30))
-    print(f"P=83 B=32 T=80 forward+backward: {1e3 * median:.2f} ms (median of 30)")
-    assert median < 0.05
+    small = layer(torch.randn(2, 4, NUM_SIGNALS) * 5)
+    large = layer(torch.randn(32, 80, NUM_SIGNALS) * 5)
+    assert _graph_nodes(small) == _graph_nodes(large) < 200
+    (large * torch.randn_like(large)).sum().backward()
     assert math.isfinite(layer.theta_raw.grad.abs().sum().item())
 
 
