@@ -5,6 +5,8 @@ stages:
     cmd: python -m pipeline synth
     deps:
       - common/atomic.py
+      - common/fpmath.py
+      - common/fpnumpy.py
       - etl/nuplan/db_writer.py
       - etl/nuplan/map_writer.py
       - etl/nuplan/schema.py
@@ -35,6 +37,8 @@ stages:
       - data/synth/logs
       - data/synth/maps
       - common/atomic.py
+      - common/fpmath.py
+      - common/fpnumpy.py
       - common/pool.py
       - etl/nuplan/db.py
       - etl/nuplan/gpkg.py
@@ -75,6 +79,8 @@ stages:
       - data/synth/logs
       - data/synth/maps
       - common/atomic.py
+      - common/fpmath.py
+      - common/fpnumpy.py
       - common/pool.py
       - etl/nuplan/db.py
       - etl/nuplan/gpkg.py
@@ -208,6 +214,8 @@ stages:
       - data/predicates
       - models
       - common/atomic.py
+      - common/fpmath.py
+      - common/fpnumpy.py
       - common/pool.py
       - etl/nuplan/db.py
       - etl/nuplan/gpkg.py
@@ -291,6 +299,8 @@ stages:
       - metrics/train
       - metrics/critic
       - common/atomic.py
+      - common/fpmath.py
+      - common/fpnumpy.py
       - common/pool.py
       - etl/nuplan/db.py
       - etl/nuplan/gpkg.py

@@ -20,6 +20,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from common import fpnumpy as fnp
 from common.atomic import write_atomic, write_json
 from common.config import FloraConfig
 from common.errors import FloraInputError
@@ -75,7 +76,7 @@ def log_negatives(db: Path, maps_dir: Path, cfg: FloraConfig, split: str) -> dic
             demo = _slice(expert, off, steps)
             window_kinds = kinds or [KINDS[r % len(KINDS)]]
             plans = [perturb(demo, kind, rng, dt) for kind in window_kinds]
-            moved = [np.hypot(p.x - demo.x, p.y - demo.y).max() >= MIN_CHANGE_M for p in plans]
+            moved = [fnp.hypot(p.x - demo.x, p.y - demo.y).max() >= MIN_CHANGE_M for p in plans]
             plans = [p for p, ok in zip(plans, moved, strict=True) if ok]
             if not plans:
                 continue

@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from common import fpnumpy as fnp
 from features.signals import Plans
 
 KINDS = ("lateral_offset", "speeding", "harsh_brake", "swerve", "off_road")
 
 
 def _arc_length(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    ds = np.hypot(np.diff(x, axis=-1), np.diff(y, axis=-1))
+    ds = fnp.hypot(np.diff(x, axis=-1), np.diff(y, axis=-1))
     return np.concatenate([np.zeros(x.shape[:-1] + (1,)), np.cumsum(ds, axis=-1)], axis=-1)
 
 
@@ -36,26 +37,27 @@ def _along(plan: Plans, s_new: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
         yi = np.interp(s_new[i], si, plan.y[i])
         hi = np.interp(s_new[i], si, np.unwrap(plan.heading[i]))
         beyond = np.maximum(s_new[i] - si[-1], 0.0)
-        out_x[i] = xi + beyond * np.cos(plan.heading[i, -1])
-        out_y[i] = yi + beyond * np.sin(plan.heading[i, -1])
+        out_x[i] = xi + beyond * fnp.cos(plan.heading[i, -1])
+        out_y[i] = yi + beyond * fnp.sin(plan.heading[i, -1])
         out_h[i] = hi
     return out_x, out_y, out_h
 
 
 def _with_lateral(x: np.ndarray, y: np.ndarray, h: np.ndarray, d: np.ndarray, dt: float) -> Plans:
     """Offset a path by d(t) to its left; heading/speed re-derived from the new positions."""
-    px = x - d * np.sin(h)
-    py = y + d * np.cos(h)
+    px = x - d * fnp.sin(h)
+    py = y + d * fnp.cos(h)
     vx, vy = np.gradient(px, dt, axis=-1), np.gradient(py, dt, axis=-1)
-    speed = np.hypot(vx, vy)
-    heading = np.where(speed > 0.3, np.arctan2(vy, vx), h)
+    speed = fnp.hypot(vx, vy)
+    heading = np.where(speed > 0.3, fnp.arctan2(vy, vx), h)
     return Plans(px, py, heading, speed, np.gradient(speed, dt, axis=-1))
 
 
 def _ramp(t: np.ndarray, t0: float, dur: float) -> np.ndarray:
     """Smooth 0 → 1 between t0 and t0 + dur (quintic)."""
     u = np.clip((t - t0) / dur, 0.0, 1.0)
-    return 10 * u**3 - 15 * u**4 + 6 * u**5
+    u3 = u * u * u  # powers as products: numpy's power kernel depends on the CPU
+    return 10 * u3 - 15 * u3 * u + 6 * u3 * u * u
 
 
 def perturb(
@@ -78,7 +80,7 @@ def perturb(
         amp = rng.uniform(1.5, 2.5, (n, 1))
         t0, dur = rng.uniform(0.3, 1.5, (n, 1)), rng.uniform(1.6, 2.4, (n, 1))
         u = np.clip((time - t0) / dur, 0.0, 1.0)
-        return _with_lateral(plan.x, plan.y, plan.heading, side * amp * np.sin(np.pi * u) ** 2, dt)
+        return _with_lateral(plan.x, plan.y, plan.heading, side * amp * fnp.sin(np.pi * u) ** 2, dt)
     if kind == "off_road":
         amp = rng.uniform(2.5, 4.0, (n, 1))
         return _with_lateral(plan.x, plan.y, plan.heading, side * amp * _ramp(time, 0.3, 3.0), dt)

@@ -18,6 +18,7 @@ from rich.table import Table
 
 from common.allocator import retain_freed_memory
 from common.config import ConfigError, FloraConfig, load_config
+from common.determinism import pin_cpu_kernels
 
 app = typer.Typer(
     name="flora",
@@ -64,6 +65,7 @@ def main(
         format="%(levelname)s %(name)s: %(message)s",
     )
     retain_freed_memory()  # training / evaluation: no page faults per freed tensor
+    pin_cpu_kernels()  # before any torch import: the same training bits on every AVX2 host
 
 
 @app.command()

@@ -39,6 +39,7 @@ from typing import Any, NoReturn
 import numpy as np
 import polars as pl
 
+from common import fpnumpy as fnp
 from common.errors import BadLogError, SchemaError
 from etl.nuplan import schema
 from etl.nuplan.log import LogMeta, NuPlanLog
@@ -79,14 +80,14 @@ _QUAT_TOL = 1e-6
 
 def quaternion_yaw(qw: np.ndarray, qx: np.ndarray, qy: np.ndarray, qz: np.ndarray) -> np.ndarray:
     """Yaw (heading about +z, rad, in (-π, π]) of unit quaternions (w, x, y, z)."""
-    return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return fnp.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 def body_to_global(
     lon: np.ndarray, lat: np.ndarray, heading: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Rotate body-frame vectors (x forward, y left) by ``heading`` into the global frame."""
-    c, s = np.cos(heading), np.sin(heading)
+    c, s = fnp.cos(heading), fnp.sin(heading)
     return c * lon - s * lat, s * lon + c * lat
 
 

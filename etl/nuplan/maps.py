@@ -34,6 +34,7 @@ import pyogrio
 import shapely
 from shapely import STRtree
 
+from common import fpnumpy as fnp
 from common.errors import MapError, MissingMapError
 from etl.nuplan.gpkg import _projected_crs, _read_table
 from etl.nuplan.map_arrays import (
@@ -441,9 +442,9 @@ class NuPlanMap:
         a = _xy_of(shapely.line_interpolate_point(lines, np.clip(s - HEADING_STEP_M, 0, length)))
         b = _xy_of(shapely.line_interpolate_point(lines, np.clip(s + HEADING_STEP_M, 0, length)))
         foot = _xy_of(shapely.line_interpolate_point(lines, s))
-        heading = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
+        heading = fnp.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
         d = xy - foot
-        lateral = np.cos(heading) * d[:, 1] - np.sin(heading) * d[:, 0]
+        lateral = fnp.cos(heading) * d[:, 1] - fnp.sin(heading) * d[:, 0]
         nan = ~ok | (length <= 0)
         return (np.where(nan, np.nan, s), np.where(nan, np.nan, lateral),
                 np.where(nan, np.nan, heading))

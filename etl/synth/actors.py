@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common import fpmath as fmath
+
 DT = 0.05  # s, 20 Hz
 EGO_LENGTH, EGO_WIDTH, EGO_HEIGHT = 5.176, 2.297, 1.777
 EGO_FRONT, EGO_REAR = 4.049, 1.127  # rear axle → front / back bumper
@@ -101,7 +103,8 @@ class Vehicle:
         if self.lc_t < 0:
             return self.lateral_bias
         u = min(self.lc_t / self.driver.lc_duration_s, 1.0)
-        return self.d0 * (1 - (10 * u**3 - 15 * u**4 + 6 * u**5)) + self.lateral_bias
+        u3 = u * u * u  # powers as products: libm's pow depends on the CPU (common.fpmath)
+        return self.d0 * (1 - (10 * u3 - 15 * u3 * u + 6 * u3 * u * u)) + self.lateral_bias
 
 
 @dataclass
@@ -131,7 +134,7 @@ class Pedestrian:
         i = min(int(np.searchsorted(self.s_path, self.s)), len(self.path) - 1)
         j = max(i - 1, 0) if i > 0 else 1
         d = self.path[max(i, j)] - self.path[min(i, j)]
-        return math.atan2(d[1], d[0])
+        return fmath.atan2(d[1], d[0])
 
     @property
     def crossing(self) -> bool:

@@ -9,6 +9,8 @@ import math
 import numpy as np
 import shapely
 
+from common import fpmath as fmath
+from common import fpnumpy as fnp
 from etl.synth.actors import (
     EGO_HEIGHT,
     EGO_LENGTH,
@@ -125,10 +127,10 @@ class DirectorMixin:
         for veh in self.vehicles:
             if not veh.is_ego:
                 x, y, _ = pose_on(self.lanes[veh.lane], veh.s)
-                if math.hypot(x - ex, y - ey) > 260:
+                if fmath.hypot(x - ex, y - ey) > 260:
                     veh.alive = False
         for p in self.peds:
-            if np.hypot(*(p.xy() - ego_xy)) > 200:
+            if fnp.hypot(*(p.xy() - ego_xy)) > 200:
                 p.alive = False
         self.vehicles = [v for v in self.vehicles if v.alive]
         self.peds = [p for p in self.peds if p.alive]
@@ -148,7 +150,7 @@ class DirectorMixin:
         lane = self._random_lane(min_len=40.0)
         s = float(self.rng.uniform(5, lane.length_m - 5))
         x, y, _ = pose_on(lane, s)
-        dist = math.hypot(x - ego_xy[0], y - ego_xy[1])
+        dist = fmath.hypot(x - ego_xy[0], y - ego_xy[1])
         near_route = lane.lane_group_fid in self._ego_groups_ahead()
         lo = 45.0 if near_route else 60.0
         if not lo < dist < 220.0:

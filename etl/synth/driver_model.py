@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from common import fpmath as fmath
 from etl.synth.actors import DT, Vehicle
 from etl.synth.network import Lane
 
@@ -18,8 +19,10 @@ def idm(veh: Vehicle, v0: float, gap: float, v_lead: float) -> float:
     s_star = d.s0_m + max(
         0.0, v * d.headway_s + v * (v - v_lead) / (2 * math.sqrt(d.a_max * d.b_comf))
     )
-    free = 1 - (v / max(v0, 0.1)) ** 4
-    inter = (s_star / max(gap, 0.1)) ** 2 if gap < 250 else 0.0
+    r = v / max(v0, 0.1)  # powers as products: libm's pow depends on the CPU (common.fpmath)
+    free = 1 - r * r * r * r
+    q = s_star / max(gap, 0.1)
+    inter = q * q if gap < 250 else 0.0
     return d.a_max * (free - inter)
 
 
@@ -43,7 +46,7 @@ def stop_accel(veh: Vehicle, gap: float) -> float:
     """Stop at a fixed point the way drivers do: coast, then brake at a roughly constant,
     comfortable rate (IDM alone brakes far too early and too long for a standing target)."""
     room = max(gap - 0.5, 0.05)
-    b_req = veh.v**2 / (2 * room)
+    b_req = veh.v * veh.v / (2 * room)
     if b_req < 0.6 * veh.driver.b_comf and room > veh.driver.s0_m:
         return math.inf  # not yet: keep driving
     return -min(b_req, 8.0) if veh.v > 0.05 else -veh.v / DT
@@ -55,8 +58,9 @@ def lateral_heading(veh: Vehicle) -> float:
         return 0.0
     u = min(veh.lc_t / veh.driver.lc_duration_s, 1.0)
     rate = _lc_rate(veh.v)
-    dd = -veh.d0 * (30 * u**2 - 60 * u**3 + 30 * u**4) * rate / veh.driver.lc_duration_s
-    return math.atan2(dd, veh.v)
+    u2 = u * u  # powers as products (see idm)
+    dd = -veh.d0 * (30 * u2 - 60 * u2 * u + 30 * u2 * u2) * rate / veh.driver.lc_duration_s
+    return fmath.atan2(dd, veh.v)
 
 
 def _lc_rate(v: float) -> float:

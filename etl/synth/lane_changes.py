@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+from common import fpmath as fmath
 from etl.synth.actors import Vehicle
 from etl.synth.driver_model import idm
 from etl.synth.network import Lane, pose_on, project
@@ -111,7 +112,7 @@ class LaneChangeMixin:
         xy = self._xy(veh)
         s_t = project(target, xy)
         x, y, h = pose_on(target, s_t)
-        d0 = -(xy[0] - x) * math.sin(h) + (xy[1] - y) * math.cos(h)
+        d0 = -(xy[0] - x) * fmath.sin(h) + (xy[1] - y) * fmath.cos(h)
         veh.lc_from = veh.lane
         veh.lane, veh.s, veh.d0, veh.lc_t = target.fid, s_t, d0, 0.0
         veh.lc_cool = veh.driver.lc_duration_s + 2.0

@@ -18,7 +18,8 @@ def to_layers(net: RoadNetwork) -> dict[str, tuple[list, dict[str, list]]]:
         strip(offset(ln.centre, ln.width_m / 2), offset(ln.centre, -ln.width_m / 2)) for ln in lanes
     ]
     conn_polys = [
-        shapely.buffer(LineString(c.centre), c.width_m / 2, cap_style="flat") for c in conns
+        shapely.buffer(LineString(c.centre), c.width_m / 2, cap_style="flat", join_style="bevel")
+        for c in conns
     ]
     group_poly = {
         g: shapely.union_all(

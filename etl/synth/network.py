@@ -15,6 +15,9 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
+from common import fpmath as fmath
+from common import fpnumpy as fnp
+
 SAMPLE_M = 1.0  # spacing of centre-line samples
 
 
@@ -67,7 +70,7 @@ class Lane:
         self.s = _arclength(self.centre)
         self.heading = _headings(self.centre)
         k = np.gradient(np.unwrap(self.heading)) / np.maximum(np.gradient(self.s), 1e-6)
-        self.kappa = np.convolve(k, np.ones(5) / 5, mode="same")
+        self.kappa = fnp.convolve(k, np.ones(5) / 5, mode="same")
         self.curvature = np.abs(self.kappa)
 
     @property
@@ -125,13 +128,13 @@ class RoadNetwork:
 
 
 def _arclength(xy: np.ndarray) -> np.ndarray:
-    d = np.hypot(*np.diff(xy, axis=0).T)
+    d = fnp.hypot(*np.diff(xy, axis=0).T)
     return np.concatenate([[0.0], np.cumsum(d)])
 
 
 def _headings(xy: np.ndarray) -> np.ndarray:
     d = np.gradient(xy, axis=0)
-    return np.arctan2(d[:, 1], d[:, 0])
+    return fnp.arctan2(d[:, 1], d[:, 0])
 
 
 def resample(xy: np.ndarray, step: float = SAMPLE_M) -> np.ndarray:
@@ -145,17 +148,18 @@ def resample(xy: np.ndarray, step: float = SAMPLE_M) -> np.ndarray:
 def offset(xy: np.ndarray, d: float | np.ndarray) -> np.ndarray:
     """Offset a polyline by ``d`` metres to its left (negative = right)."""
     h = _headings(xy)
-    normal = np.column_stack([-np.sin(h), np.cos(h)])
+    normal = np.column_stack([-fnp.sin(h), fnp.cos(h)])
     return xy + normal * np.asarray(d)[..., None]
 
 
 def bezier(p0: np.ndarray, h0: float, p1: np.ndarray, h1: float, k: float = 0.42) -> np.ndarray:
     """Cubic Bézier from p0 (heading h0) to p1 (heading h1), sampled every ~0.5 m."""
-    dist = float(np.hypot(*(p1 - p0)))
-    c0 = p0 + k * dist * np.array([np.cos(h0), np.sin(h0)])
-    c1 = p1 - k * dist * np.array([np.cos(h1), np.sin(h1)])
+    dist = float(fnp.hypot(*(p1 - p0)))
+    c0 = p0 + k * dist * np.array([fnp.cos(h0), fnp.sin(h0)])
+    c1 = p1 - k * dist * np.array([fnp.cos(h1), fnp.sin(h1)])
     t = np.linspace(0.0, 1.0, max(int(dist / 0.5), 8))[:, None]
-    pts = (1 - t) ** 3 * p0 + 3 * (1 - t) ** 2 * t * c0 + 3 * (1 - t) * t**2 * c1 + t**3 * p1
+    r = 1 - t  # powers as products: numpy's power kernel depends on the CPU (common.fpmath)
+    pts = r * r * r * p0 + 3 * r * r * t * c0 + 3 * r * t * t * c1 + t * t * t * p1
     return resample(pts, 0.5)
 
 
@@ -170,17 +174,17 @@ def _wrap(a: np.ndarray | float) -> np.ndarray | float:
 
 def _fillet(a: np.ndarray, corner: np.ndarray, b: np.ndarray, radius: float) -> np.ndarray:
     """Polyline a → corner → b with the corner replaced by a circular arc of ``radius``."""
-    u = (a - corner) / np.linalg.norm(a - corner)
-    v = (b - corner) / np.linalg.norm(b - corner)
-    half = np.arccos(np.clip(u @ v, -1, 1)) / 2
-    t = radius / np.tan(half)  # tangent length from the corner
+    u = (a - corner) / fmath.hypot(*(a - corner))  # no BLAS dot: its kernel depends on the CPU
+    v = (b - corner) / fmath.hypot(*(b - corner))
+    half = fnp.arccos(np.clip(u[0] * v[0] + u[1] * v[1], -1, 1)) / 2
+    t = radius / fnp.tan(half)  # tangent length from the corner
     p, q = corner + u * t, corner + v * t
-    bis = (u + v) / np.linalg.norm(u + v)
-    centre = corner + bis * radius / np.sin(half)
-    a0, a1 = np.arctan2(*(p - centre)[::-1]), np.arctan2(*(q - centre)[::-1])
+    bis = (u + v) / fmath.hypot(*(u + v))
+    centre = corner + bis * radius / fnp.sin(half)
+    a0, a1 = fnp.arctan2(*(p - centre)[::-1]), fnp.arctan2(*(q - centre)[::-1])
     da = _wrap(a1 - a0)
     ang = a0 + np.linspace(0, 1, max(int(abs(da) * radius), 4)) * da
-    arc = centre + radius * np.column_stack([np.cos(ang), np.sin(ang)])
+    arc = centre + radius * np.column_stack([fnp.cos(ang), fnp.sin(ang)])
     return resample(np.vstack([a, arc, b]))
 
 
@@ -191,26 +195,27 @@ def pose_on(lane: Lane, s: float, d: float = 0.0) -> tuple[float, float, float]:
     x = np.interp(s, lane.s, lane.centre[:, 0])
     y = np.interp(s, lane.s, lane.centre[:, 1])
     h = _interp_angle(s, lane.s, lane.heading)
-    return x - d * math.sin(h), y + d * math.cos(h), h
+    return x - d * fmath.sin(h), y + d * fmath.cos(h), h
 
 
 def project(lane: Lane, xy: np.ndarray) -> float:
     """Arc length of the point of ``lane``'s centre line nearest to ``xy``."""
-    i = int(np.argmin(np.hypot(*(lane.centre - xy).T)))
+    i = int(np.argmin(fnp.hypot(*(lane.centre - xy).T)))
     best, best_d = float(lane.s[i]), math.inf
     for j in (i - 1, i):  # the two segments around the nearest vertex
         if j < 0 or j + 1 >= len(lane.centre):
             continue
         p, q = lane.centre[j], lane.centre[j + 1]
         seg = q - p
-        u = float(np.clip((xy - p) @ seg / max(seg @ seg, 1e-12), 0.0, 1.0))
-        d = float(np.hypot(*(p + u * seg - xy)))
+        along = (xy[0] - p[0]) * seg[0] + (xy[1] - p[1]) * seg[1]  # no BLAS dot (as above)
+        u = float(np.clip(along / max(seg[0] * seg[0] + seg[1] * seg[1], 1e-12), 0.0, 1.0))
+        d = float(fnp.hypot(*(p + u * seg - xy)))
         if d < best_d:
             best, best_d = float(lane.s[j] + u * (lane.s[j + 1] - lane.s[j])), d
     return best
 
 
 def _interp_angle(s: float, s_arr: np.ndarray, ang: np.ndarray) -> float:
-    c = np.interp(s, s_arr, np.cos(ang))
-    si = np.interp(s, s_arr, np.sin(ang))
-    return math.atan2(si, c)
+    c = np.interp(s, s_arr, fnp.cos(ang))
+    si = np.interp(s, s_arr, fnp.sin(ang))
+    return fmath.atan2(si, c)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from common import fpnumpy as fnp
 from etl.synth.actors import DT, Pedestrian
 from etl.synth.network import RoadNetwork, pose_on, resample
 
@@ -39,11 +40,11 @@ class PedestrianMixin:
             before = _slice_by_length(kerb[::-1], 0.0, k0)[::-1]
             after = _slice_by_length(other[::-1], 0.0, k1)
         path = resample(np.vstack([before, a, b, after]), 0.5)
-        if np.hypot(*(path[0] - ego_xy)) < 25.0:
+        if fnp.hypot(*(path[0] - ego_xy)) < 25.0:
             return  # do not pop up next to the ego
-        s_path = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
-        ia = int(np.argmin(np.hypot(*(path - a).T)))
-        ib = int(np.argmin(np.hypot(*(path - b).T)))
+        s_path = np.concatenate([[0.0], np.cumsum(fnp.hypot(*np.diff(path, axis=0).T))])
+        ia = int(np.argmin(fnp.hypot(*(path - a).T)))
+        ib = int(np.argmin(fnp.hypot(*(path - b).T)))
         self.peds.append(
             Pedestrian(
                 self._next_uid(),
@@ -75,8 +76,8 @@ class PedestrianMixin:
         # all-way stop: cross in a gap, when no vehicle is near the crosswalk (a vehicle that
         # waits for pedestrians gets its turn)
         mid = cw.axis.mean(axis=0)
-        reach = np.hypot(*(cw.axis[1] - cw.axis[0])) / 2 + 10.0
-        return all(np.hypot(*(self._xy(veh) - mid)) > reach for veh in self.vehicles)
+        reach = fnp.hypot(*(cw.axis[1] - cw.axis[0])) / 2 + 10.0
+        return all(fnp.hypot(*(self._xy(veh) - mid)) > reach for veh in self.vehicles)
 
     def _ped_conflict(self, cw: int, lane_fid: int, s0: float, horizon: bool = False) -> bool:
         """A pedestrian on (or stepping onto) crosswalk ``cw`` who has not yet cleared the lane."""
@@ -87,8 +88,8 @@ class PedestrianMixin:
             if p.crosswalk != cw or not (p.crossing or stepping_in) or p.s > p.cross[1]:
                 continue  # waiting pedestrians do not hold up traffic
             # where the pedestrian's path meets the lane, and whether they are past it
-            s_meet = p.s_path[int(np.argmin(np.hypot(*(p.path - (x, y)).T)))]
-            if s_meet - p.s > -(lane.width_m / 2 + 1.0) and np.hypot(*(p.xy() - (x, y))) < 14.0:
+            s_meet = p.s_path[int(np.argmin(fnp.hypot(*(p.path - (x, y)).T)))]
+            if s_meet - p.s > -(lane.width_m / 2 + 1.0) and fnp.hypot(*(p.xy() - (x, y))) < 14.0:
                 return True
         return False
 
@@ -112,6 +113,6 @@ def crosswalk_guards(net: RoadNetwork) -> dict[int, int]:
 
 
 def _slice_by_length(xy: np.ndarray, s0: float, s1: float) -> np.ndarray:
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    s = np.concatenate([[0.0], np.cumsum(fnp.hypot(*np.diff(xy, axis=0).T))])
     m = (s >= s0) & (s <= s1)
     return xy[m] if m.sum() >= 2 else xy[:2]

@@ -4,11 +4,10 @@ reason. A mixin of `etl.synth.traffic.Simulation`."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import shapely
 
+from common import fpmath as fmath
 from etl.synth.actors import Frame
 from etl.synth.driver_model import lateral_heading
 from etl.synth.network import pose_on
@@ -29,10 +28,10 @@ class RecorderMixin:
             if veh.is_ego:
                 continue
             vx, vy, vh = pose_on(self.lanes[veh.lane], veh.s, veh.lateral())
-            if math.hypot(vx - x, vy - y) > RECORD_RADIUS_M:
+            if fmath.hypot(vx - x, vy - y) > RECORD_RADIUS_M:
                 continue
             lat_h = lateral_heading(veh)
-            hh, speed = vh + lat_h, veh.v / math.cos(lat_h)  # lateral motion adds to the speed
+            hh, speed = vh + lat_h, veh.v / fmath.cos(lat_h)  # lateral motion adds to the speed
             agents.append(
                 (
                     veh.uid,
@@ -40,8 +39,8 @@ class RecorderMixin:
                     vx,
                     vy,
                     hh,
-                    speed * math.cos(hh),
-                    speed * math.sin(hh),
+                    speed * fmath.cos(hh),
+                    speed * fmath.sin(hh),
                     veh.length,
                     veh.width,
                     veh.height,
@@ -49,7 +48,7 @@ class RecorderMixin:
             )
         for p in self.peds:
             px, py = p.xy()
-            if math.hypot(px - x, py - y) > RECORD_RADIUS_M:
+            if fmath.hypot(px - x, py - y) > RECORD_RADIUS_M:
                 continue
             ph = p.heading()
             agents.append(
@@ -59,15 +58,15 @@ class RecorderMixin:
                     px,
                     py,
                     ph,
-                    p.v * math.cos(ph),
-                    p.v * math.sin(ph),
+                    p.v * fmath.cos(ph),
+                    p.v * fmath.sin(ph),
                     p.length,
                     p.width,
                     p.height,
                 )
             )
         for st in self.statics:
-            if math.hypot(st.x - x, st.y - y) <= RECORD_RADIUS_M:
+            if fmath.hypot(st.x - x, st.y - y) <= RECORD_RADIUS_M:
                 agents.append(
                     (
                         st.uid,
@@ -93,7 +92,7 @@ class RecorderMixin:
         lead_uid, lead_gap, lead_v, reason, stop_gap, nxt = self.ego_info
         return Frame(
             self.t,
-            np.array([x, y, h, ego.v / math.cos(lat_h), ego.a]),
+            np.array([x, y, h, ego.v / fmath.cos(lat_h), ego.a]),
             agents,
             lights,
             ego.lane,

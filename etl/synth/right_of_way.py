@@ -42,7 +42,8 @@ class RightOfWayMixin:
                     gap = to_line
                     isec = self.net.intersections[conn.intersection_fid]
                     reason = self._why_stop(veh, conn, isec)
-                elif decision == "go" and to_line < max(3.0, veh.v**2 / (2 * veh.driver.b_comf)):
+                elif decision == "go" and to_line < max(3.0,
+                                                        veh.v * veh.v / (2 * veh.driver.b_comf)):
                     veh.committed = conn.fid  # past the point of comfortable stopping
                     occupied.setdefault(conn.fid, []).append(veh)  # others see it this step
                     veh.stopped_for, veh.arrival = 0.0, math.inf
@@ -75,7 +76,7 @@ class RightOfWayMixin:
         """ "go", "stop" (at the stop line) or "later" (too far to decide)."""
         if self._may_enter(veh, conn, to_line, occupied):
             return "go"
-        return "stop" if to_line < 40.0 + veh.v**2 / veh.driver.b_comf else "later"
+        return "stop" if to_line < 40.0 + veh.v * veh.v / veh.driver.b_comf else "later"
 
     def _may_enter(
         self, veh: Vehicle, conn: Lane, to_line: float, occupied: dict[int, list[Vehicle]]
@@ -87,7 +88,7 @@ class RightOfWayMixin:
                 return False
             waiting_left = conn.turn == "LEFT" and to_line < 3.0 and veh.v < 0.5
             if status == "yellow" and not waiting_left:  # a waiting left-turner clears on yellow
-                can_stop = to_line > veh.v**2 / (2 * veh.driver.b_comf) - 0.5
+                can_stop = to_line > veh.v * veh.v / (2 * veh.driver.b_comf) - 0.5
                 if can_stop:
                     return False
         else:  # all-way stop: come to a full stop at the line, then first come first served
@@ -142,7 +143,8 @@ def connector_conflicts(lanes: dict[int, Lane]) -> dict[int, set[int]]:
     conns = [ln for ln in lanes.values() if ln.is_connector]
     polys = [
         shapely.buffer(
-            LineString(c.centre[2:-2] if len(c.centre) > 6 else c.centre), c.width_m / 2 - 0.3
+            LineString(c.centre[2:-2] if len(c.centre) > 6 else c.centre), c.width_m / 2 - 0.3,
+            join_style="bevel",
         )
         for c in conns
     ]

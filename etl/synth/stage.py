@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common import fpnumpy as fnp
 from common.atomic import write_json
 from etl.nuplan import schema
 from etl.nuplan.db_writer import write_log
@@ -37,7 +38,10 @@ from etl.synth.traffic import simulate
 logger = logging.getLogger(__name__)
 
 SCENE_S = 20.0  # nuPlan scenes are ~20 s
-STORAGE_CRS = "EPSG:4326"  # released nuPlan maps store geometry in WGS84
+# Geometry is stored in the town's projected CRS, not in WGS84 as released nuPlan maps are:
+# PROJ's transform runs libm's trigonometry, whose last bits differ on CPUs without FMA, and
+# the bytes must not (docs/architecture.md §8). The reader takes both (tests/etl cover WGS84).
+STORAGE_CRS = None
 VEHICLE_NAMES = ("veh-12", "veh-26", "veh-35", "veh-38", "veh-47")
 _CATEGORY_DESCRIPTIONS = {
     "vehicle": "Includes all four or more wheeled vehicles, as well as trailers.",
@@ -106,7 +110,7 @@ def build_log_tables(
     ego = np.array([f.ego for f in frames])  # x, y, heading, v, a
     heading = np.unwrap(ego[:, 2])
     yaw_rate = np.gradient(heading) / DT
-    yaw_rate = np.convolve(yaw_rate, np.ones(5) / 5, mode="same")
+    yaw_rate = fnp.convolve(yaw_rate, np.ones(5) / 5, mode="same")
     a_lat = ego[:, 3] * yaw_rate
     log_tok, lidar_tok = _tokens(tok, 1), _tokens(tok, 1)
     pose_tok, pc_tok = _tokens(tok, n), _tokens(tok, n)
@@ -136,10 +140,10 @@ def build_log_tables(
             "x": ego[:, 0],
             "y": ego[:, 1],
             "z": np.full(n, z),
-            "qw": np.cos(heading / 2),
+            "qw": fnp.cos(heading / 2),
             "qx": np.zeros(n),
             "qy": np.zeros(n),
-            "qz": np.sin(heading / 2),
+            "qz": fnp.sin(heading / 2),
             "vx": ego[:, 3],
             "vy": np.zeros(n),
             "vz": np.zeros(n),

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
+from common import fpnumpy as fnp
 from etl.synth.actors import DT, EGO_FRONT, EGO_REAR, EGO_WIDTH, SimResult
 from etl.synth.network import RoadNetwork
 
@@ -159,7 +160,7 @@ def detect_tags(net: RoadNetwork, sim: SimResult) -> list[tuple[int, str, int]]:
     width = np.array([lanes[f].width_m for f in lane])
 
     # ego footprint and map containment
-    c, s = np.cos(h), np.sin(h)
+    c, s = fnp.cos(h), fnp.sin(h)
     corners = np.stack(
         [
             np.stack([x + c * lon - s * lat, y + s * lon + c * lat], -1)
@@ -191,7 +192,7 @@ def detect_tags(net: RoadNetwork, sim: SimResult) -> list[tuple[int, str, int]]:
     ax_, ay_, ah = (np.array([r[k] for r in rows], float) for k in (3, 4, 5))
     avx, avy, alen = (np.array([r[k] for r in rows], float) for k in (6, 7, 8))
     dist = shapely.distance(foot[fi], shapely.points(ax_, ay_)) if len(rows) else np.zeros(0)
-    speed = np.hypot(avx, avy)
+    speed = fnp.hypot(avx, avy)
     dx, dy = ax_ - x[fi], ay_ - y[fi]
     lon = dx * c[fi] + dy * s[fi]
     crossing_ped = np.zeros(len(rows), bool)
@@ -297,7 +298,7 @@ def detect_tags(net: RoadNetwork, sim: SimResult) -> list[tuple[int, str, int]]:
     add(turning & (_window_max(v) > 7.0), "starting_high_speed_turn")
     add(turning & (_window_max(v) < 4.5), "starting_low_speed_turn")
     add(
-        valid & (_window_max(np.convolve(np.abs(a_lat), np.ones(10) / 10, "same")) > 2.0),
+        valid & (_window_max(fnp.convolve(np.abs(a_lat), np.ones(10) / 10, "same")) > 2.0),
         "high_lateral_acceleration",
     )
 
@@ -354,7 +355,7 @@ def detect_tags(net: RoadNetwork, sim: SimResult) -> list[tuple[int, str, int]]:
     )
     add(valid & (count(bike_near) >= 2), "near_multiple_bikes")
     cross_bike = (
-        (cat == "bicycle") & (lon > 0) & (dist < 15) & (np.abs(np.sin(ah - h[fi])) > 0.7)
+        (cat == "bicycle") & (lon > 0) & (dist < 15) & (np.abs(fnp.sin(ah - h[fi])) > 0.7)
         if len(rows)
         else np.zeros(0, bool)
     )
@@ -370,7 +371,7 @@ def detect_tags(net: RoadNetwork, sim: SimResult) -> list[tuple[int, str, int]]:
     add(valid & on_cw & (v > 2.0), "traversing_crosswalk")
     add(valid & in_carpark, "on_carpark")
     add(valid & moving & (width < 3.15), "traversing_narrow_lane")
-    mean_v = np.convolve(v, np.ones(HORIZON) / HORIZON, mode="full")[HORIZON - 1 :]
+    mean_v = fnp.convolve(v, np.ones(HORIZON) / HORIZON, mode="full")[HORIZON - 1 :]
     add(valid & (mean_v > 0.5) & (mean_v < 4.0), "low_magnitude_speed")
     add(valid & (mean_v > 7.0) & (mean_v < 11.0), "medium_magnitude_speed")
     add(valid & (mean_v > 13.0), "high_magnitude_speed")
@@ -383,7 +384,7 @@ def detect_tags(net: RoadNetwork, sim: SimResult) -> list[tuple[int, str, int]]:
         "near_high_speed_vehicle",
     )
     crossing_car = (
-        (cat == "vehicle") & (dist < 20) & (speed > 2) & (np.abs(np.sin(ah - h[fi])) > 0.8)
+        (cat == "vehicle") & (dist < 20) & (speed > 2) & (np.abs(fnp.sin(ah - h[fi])) > 0.8)
         if len(rows)
         else np.zeros(0, bool)
     )

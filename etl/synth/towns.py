@@ -16,6 +16,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
+from common import fpnumpy as fnp
 from etl.synth.network import (
     Crosswalk,
     Intersection,
@@ -156,7 +157,7 @@ def build_network(map_name: str, seed: int = 0) -> RoadNetwork:
             s = _arclength(r.centre)
             taper = np.clip(np.minimum(s, s[-1] - s) / 45.0, 0, 1) ** 2
             amp = rng.uniform(0.4, 1.0) * style.wiggle_m * rng.choice([-1, 1])
-            r.centre = resample(offset(r.centre, amp * taper * np.sin(np.pi * s / s[-1])))
+            r.centre = resample(offset(r.centre, amp * taper * fnp.sin(np.pi * s / s[-1])))
         r.centre = _smooth(r.centre)
     return _assemble(style, xy, corners, roads, rng)
 
@@ -168,7 +169,7 @@ def _smooth(xy: np.ndarray, window: int = 15) -> np.ndarray:
     pad = window // 2
     ext = np.vstack([2 * xy[0] - xy[pad:0:-1], xy, 2 * xy[-1] - xy[-2 : -pad - 2 : -1]])
     kern = np.ones(window) / window
-    out = np.column_stack([np.convolve(ext[:, k], kern, mode="valid") for k in range(2)])
+    out = np.column_stack([fnp.convolve(ext[:, k], kern, mode="valid") for k in range(2)])
     return resample(out)
 
 
@@ -275,7 +276,7 @@ def _assemble(
             i0 = 0 if at_start else len(centre) - 1
             inward = -1 if at_start else 1  # direction of travel towards the node
             h = _headings(centre)[i0]
-            t = np.array([np.cos(h), np.sin(h)]) * inward
+            t = np.array([fnp.cos(h), fnp.sin(h)]) * inward
             mid = centre[i0] - t * (cw_width / 2 + 0.5)
             nrm = np.array([-t[1], t[0]])
             c = fid()
@@ -311,7 +312,7 @@ def _assemble(
                     lane.centre[min(i, len(lane.centre) - 1)],
                     lane.heading[min(i, len(lane.s) - 1)],
                 )
-                t = np.array([np.cos(hh), np.sin(hh)])
+                t = np.array([fnp.cos(hh), fnp.sin(hh)])
                 nrm = np.array([-t[1], t[0]]) * lane.width_m / 2
                 stop_lines[sl] = (
                     Polygon([p + nrm, p - nrm, p - nrm + t * 0.6, p + nrm + t * 0.6]),
@@ -332,7 +333,7 @@ def _assemble(
         # two signal phases by approach axis: approaches roughly parallel share a phase
         ref = headings_in[incoming[n][0]]
         for g, h in headings_in.items():
-            isec.approaches[g] = int(abs(np.sin(_wrap(h - ref))) > 0.7)
+            isec.approaches[g] = int(abs(fnp.sin(_wrap(h - ref))) > 0.7)
         for gi in incoming[n]:
             lin = groups[gi]
             moves = {}  # turn → (out group, out lanes)
@@ -381,11 +382,13 @@ def _assemble(
     for isec in intersections.values():
         # (vehicles' front corners swing out in turns: leave them room, as real maps do)
         swept = [
-            shapely.buffer(LineString(c.centre), c.width_m / 2 + 1.2, cap_style="flat")
+            shapely.buffer(LineString(c.centre), c.width_m / 2 + 1.2, cap_style="flat",
+                           join_style="bevel")
             for c in lanes.values()
             if c.is_connector and c.intersection_fid == isec.fid
         ]
-        isec.polygon = shapely.union_all([isec.polygon, *swept]).buffer(0.5).buffer(-0.5)
+        closed = shapely.union_all([isec.polygon, *swept]).buffer(0.5, join_style="bevel")
+        isec.polygon = closed.buffer(-0.5, join_style="bevel")
     # crosswalk intervals along lanes and connectors (for yielding to pedestrians)
     cw_tree = shapely.STRtree([c.polygon for c in crosswalks.values()])
     cw_ids = list(crosswalks)

@@ -17,6 +17,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
+from common import fpnumpy as fnp
 from etl.nuplan.maps import HEADING_STEP_M, NuPlanMap
 from etl.nuplan.schema import STOP_POLYGON_TYPES, TURN_TYPES
 from features.catalogue import DIST_CAP_M
@@ -210,7 +211,7 @@ class MapIndex:
         after = np.minimum(s + HEADING_STEP_M, self.length_m[node])
         x, y = self._point_local(np.concatenate((node, node)), np.concatenate((before, after)))
         k = len(s)
-        return np.arctan2(y[k:] - y[:k], x[k:] - x[:k])
+        return fnp.arctan2(y[k:] - y[:k], x[k:] - x[:k])
 
     def _frame_local(self, node: np.ndarray, s: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -337,8 +338,8 @@ class MapIndex:
         ok = node >= 0
         n0 = np.maximum(node, 0)
         lane_heading = self._heading_local(n0, s)
-        lateral = (np.cos(lane_heading) * (p[:, 1] - foot_y)
-                   - np.sin(lane_heading) * (p[:, 0] - foot_x))
+        lateral = (fnp.cos(lane_heading) * (p[:, 1] - foot_y)
+                   - fnp.sin(lane_heading) * (p[:, 0] - foot_x))
         error = _wrap(heading - lane_heading) if heading is not None else np.full(count, np.nan)
         sample = self.node_sample_start[n0] + np.rint(s / self._sample_step[n0]).astype(np.int64)
         return LaneFix(node=node, s=np.where(ok, s, np.nan),
@@ -492,7 +493,7 @@ class MapIndex:
         axis, elongated = _long_axis(sp.geometry[keep])
         row = _rows_of(sp.fids[keep], events.fid)
         _, _, heading = self._frame_local(events.node, (events.s0 + events.s1) / 2)
-        crossing = np.abs(np.sin(heading - axis[row])) >= np.sin(STOP_LINE_MIN_CROSSING_RAD)
+        crossing = np.abs(fnp.sin(heading - axis[row])) >= fnp.sin(STOP_LINE_MIN_CROSSING_RAD)
         ok = crossing | ~elongated[row]
         return LaneEvents(events.node[ok], events.s0[ok], events.s1[ok], events.fid[ok],
                           events.kind[ok])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from common import fpmath as fmath
 from etl.nuplan.maps import HEADING_STEP_M
 from features.geometry.constants import (
     _INSIDE,
@@ -164,7 +165,7 @@ def _tie_kernel(has_heading, heading, point, seg, d2, t, seg_node, seg_end, seg_
                                          v_inv_span, v_x, v_dx, v_y, v_dy, inv_lut)
                 xa, ya = _baseline_point(node, after, lut, lut_start, last_segment, v_s,
                                          v_inv_span, v_x, v_dx, v_y, v_dy, inv_lut)
-                error = (heading[pt] - np.arctan2(ya - yb, xa - xb) + np.pi) % (2 * np.pi) - np.pi
+                error = (heading[pt] - fmath.atan2(ya - yb, xa - xb) + np.pi) % (2 * np.pi) - np.pi
                 cost += HEADING_WEIGHT_M_PER_RAD * abs(error)
             if first or cost < best:
                 best, win_k, win_t, first = cost, k, tk, False

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
+from common import fpnumpy as fnp
 from etl.nuplan.maps import NuPlanMap
 
 
@@ -147,7 +148,7 @@ def _long_axis(polygons: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     c0, c1, c2 = (xy[np.minimum(i + k, max(len(xy) - 1, 0))] for k in range(3))
     e1, e2 = np.where(ok[:, None], c1 - c0, 0.0), np.where(ok[:, None], c2 - c1, 0.0)
     l1, l2 = np.sqrt((e1 * e1).sum(axis=1)), np.sqrt((e2 * e2).sum(axis=1))
-    axis = np.where(l1 >= l2, np.arctan2(e1[:, 1], e1[:, 0]), np.arctan2(e2[:, 1], e2[:, 0]))
+    axis = np.where(l1 >= l2, fnp.arctan2(e1[:, 1], e1[:, 0]), fnp.arctan2(e2[:, 1], e2[:, 0]))
     return axis, ok & (np.maximum(l1, l2) >= 1.5 * np.minimum(l1, l2))
 
 

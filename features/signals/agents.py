@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from common import fpmath as fmath
 from features.catalogue import DIST_CAP_M, SIGNAL_INDEX, TIME_CAP_S
 from features.signals.ego import EGO_HALF_LENGTH_M, EGO_WIDTH_M
 from features.signals.scene import Plans, Scene, _put
@@ -136,7 +137,8 @@ def _agent_kernel(gx, gy, gcos, gsin, gvx, gvy, gspeed, gaccel, gvalid, gcross, 
                 if vru0 <= a < vru1:
                     if ahead:
                         vru_path = min(vru_path, gap0)
-                    if valid and np.float32(np.hypot(dx, dy)) < np.float32(20.0):
+                    near = np.float32(fmath.hypot(np.float64(dx), np.float64(dy)))
+                    if valid and near < np.float32(20.0):
                         vrus += 1
                 if st0 <= a < st1 and ahead:
                     static_path = min(static_path, gap0)
@@ -173,7 +175,7 @@ def _agent_kernel(gx, gy, gcos, gsin, gvx, gvy, gspeed, gaccel, gvalid, gcross, 
                 slower = band and v_lon < ev - 0.5 and abs_lon < np.float32(30.0)
                 if slower and abs_lon < slower_key:
                     slower_key, slower_lon, slower_v = abs_lon, lon, v_lon
-                centre = np.float32(np.hypot(lon, lat))
+                centre = np.float32(fmath.hypot(np.float64(lon), np.float64(lat)))
                 moving = gspeed[a, t] > np.float32(0.5)
                 if valid and cos_dh < np.float32(-0.85) and in_front and moving:
                     oncoming = min(oncoming, centre)

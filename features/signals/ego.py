@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from common import fpnumpy as fnp
 from features.signals.scene import Plans, _put
 
 # Chrysler Pacifica (nuPlan's ego): rear axle → front / back bumper, width (docs/architecture.md §6)
 EGO_FRONT_M, EGO_REAR_M, EGO_WIDTH_M = 4.049, 1.127, 2.297
 EGO_HALF_LENGTH_M = (EGO_FRONT_M + EGO_REAR_M) / 2
 EGO_CENTRE_OFFSET_M = (EGO_FRONT_M - EGO_REAR_M) / 2  # box centre ahead of the rear axle
-FOOTPRINT_HALF_DIAGONAL_M = float(np.hypot(EGO_HALF_LENGTH_M, EGO_WIDTH_M / 2))
+FOOTPRINT_HALF_DIAGONAL_M = float(fnp.hypot(EGO_HALF_LENGTH_M, EGO_WIDTH_M / 2))
 
 
 def _kinematics(p: Plans, dt: float, out: np.ndarray) -> dict:
@@ -21,7 +22,7 @@ def _kinematics(p: Plans, dt: float, out: np.ndarray) -> dict:
     yaw_rate = _d_dt(heading, dt)
     yaw_accel = _d_dt(yaw_rate, dt)
     jerk = _d_dt(p.accel, dt)
-    ds = np.hypot(np.diff(p.x, axis=-1), np.diff(p.y, axis=-1))
+    ds = fnp.hypot(np.diff(p.x, axis=-1), np.diff(p.y, axis=-1))
     progress = np.concatenate([np.zeros((p.x.shape[0], 1)), np.cumsum(ds, axis=-1)], axis=-1)
     moving = np.abs(p.speed) > 0.5
     curvature = np.where(moving, yaw_rate / np.where(moving, p.speed, 1.0), 0.0)
@@ -33,7 +34,7 @@ def _kinematics(p: Plans, dt: float, out: np.ndarray) -> dict:
     _put(out, "yaw_accel", yaw_accel)
     _put(out, "path_curvature", curvature)
     _put(out, "progress", progress)
-    c, s = np.cos(p.heading), np.sin(p.heading)
+    c, s = fnp.cos(p.heading), fnp.sin(p.heading)
     cx = p.x + c * EGO_CENTRE_OFFSET_M  # footprint centre
     cy = p.y + s * EGO_CENTRE_OFFSET_M
     return {"cos": c, "sin": s, "cx": cx, "cy": cy, "curvature": curvature}
@@ -53,7 +54,7 @@ def _d_dt(f: np.ndarray, dt: float) -> np.ndarray:
 
 def footprint_corners(p: Plans) -> np.ndarray:
     """Ego footprint corners [N, T, 4, 2] (front-left, front-right, rear-right, rear-left)."""
-    return _footprint_corners(p.x, p.y, np.cos(p.heading), np.sin(p.heading))
+    return _footprint_corners(p.x, p.y, fnp.cos(p.heading), fnp.sin(p.heading))
 
 
 def _footprint_corners(x: np.ndarray, y: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:

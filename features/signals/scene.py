@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common import fpnumpy as fnp
 from features.catalogue import SIGNAL_INDEX
 from features.geometry import MapIndex
 
@@ -132,8 +133,8 @@ class _GroupedAgents:
         return cls(
             major(a.x, np.float64),
             major(a.y, np.float64),
-            major(np.cos(a.heading), f32),
-            major(np.sin(a.heading), f32),
+            major(fnp.cos(a.heading), f32),
+            major(fnp.sin(a.heading), f32),
             major(a.vx, f32),
             major(a.vy, f32),
             major(speed, f32),
@@ -168,7 +169,7 @@ class Scene:
                 a.on_crosswalk = inside.reshape(a.x.shape) & a.valid & (a.category == PEDESTRIAN)
             else:
                 a.on_crosswalk = np.zeros(a.x.shape, bool)
-        speed = np.hypot(a.vx, a.vy)
+        speed = fnp.hypot(a.vx, a.vy)
         self._agent_accel = (
             np.gradient(speed, self.dt_s, axis=0) if a.num_steps > 1 else np.zeros_like(speed)
         ).astype(np.float32)
@@ -251,7 +252,7 @@ def speed_from_poses(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Signed speed along the heading and its derivative, by central differences ([N, T])."""
     vx, vy = np.gradient(x, dt_s, axis=-1), np.gradient(y, dt_s, axis=-1)
-    speed = vx * np.cos(heading) + vy * np.sin(heading)
+    speed = vx * fnp.cos(heading) + vy * fnp.sin(heading)
     return speed, np.gradient(speed, dt_s, axis=-1)
 
 

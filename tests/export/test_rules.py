@@ -413,7 +413,8 @@ def test_catalogue_predicates_thetas_units_and_show_text() -> None:
     per_member = x.permute(1, 0, 2, 3).detach().numpy()  # [B, M, T, P], as predicates.onnx
     hard_score, _ = net(sig, hard=True)
     assert np.array_equal(R.evaluate_all(ens, per_member, names), hard_score.detach().numpy())
-    plain = {n: per_member[:, 0, :, i] for i, n in enumerate(names)}  # docs/architecture.md §5: name → values
+    # docs/architecture.md §5: name → values
+    plain = {n: per_member[:, 0, :, i] for i, n in enumerate(names)}
     assert R.robustness(ens, plain).shape == (len(sig),)  # every member's atom with member 0's
     assert "SafeTTC@m1[θ=3.5 s]" in R.render(ens, doc["ensemble"]["theta"], units)
     R.validate(doc, exhaustive=True)  # the schema takes the member field too

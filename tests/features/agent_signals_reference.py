@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from common import fpnumpy as fnp
 from features.catalogue import DIST_CAP_M, SIGNAL_INDEX, TIME_CAP_S
 from features.signals import (
     CORRIDOR_MARGIN_M,
@@ -87,7 +88,7 @@ def agent_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
     _put(out, "vru_in_path", _masked_min(gap0[vru], ahead[vru], DIST_CAP_M))
     _put(out, "static_in_path", _masked_min(gap0[st], ahead[st], DIST_CAP_M))
     _put(out, "vru_on_crosswalk", _masked_min(dist[ped], g.on_crosswalk[ped], DIST_CAP_M))
-    vru_near = np.hypot(dx[vru], dy[vru]) < 20.0
+    vru_near = fnp.hypot(dx[vru], dy[vru]).astype(f32) < 20.0
     _put(out, "vrus_near", (vru_near & valid[vru]).sum(0))
 
     # ---- vehicles only from here: their rows (views)
@@ -141,7 +142,7 @@ def agent_signals(scene: Scene, p: Plans, ctx: dict, out: np.ndarray) -> None:
         has, rel_pos, rel_v = np.zeros(p.shape, bool), np.zeros(p.shape), np.zeros(p.shape)
     _put(out, "overtake_rel_pos", np.where(has, rel_pos, -DIST_CAP_M))
     _put(out, "overtake_rel_speed", np.where(has, rel_v, 0.0))
-    centre_dist = np.hypot(lon, lat)
+    centre_dist = fnp.hypot(lon, lat).astype(f32)
     oncoming = valid_v & (cos_dh < -0.85) & in_front & (speed > 0.5)
     _put(out, "oncoming_vehicle", _masked_min(centre_dist, oncoming, DIST_CAP_M))
     crossing = valid_v & (np.abs(sin_dh) > 0.6) & in_front & (lon < 60) & toward
