@@ -243,6 +243,7 @@ stages:
       - evaluation/planning/tracker.py
       - evaluation/scorers.py
       - evaluation/stage.py
+      - export/crisp.py
       - export/graph.py
       - export/onnx.py
       - export/rules/__init__.py
@@ -329,6 +330,7 @@ stages:
       - evaluation/report.py
       - evaluation/scorers.py
       - evaluation/stage.py
+      - export/crisp.py
       - export/graph.py
       - export/onnx.py
       - export/rules/__init__.py

@@ -1,6 +1,6 @@
 """Benchmark: scorer latency (one call scores all candidates) for N = 1, 15, 256 candidates,
 P = 83 predicates, M = 10 members, one thread: onnxruntime vs torch eager on the same model vs
-the crisp rules evaluated in numpy and as an ONNX graph (`export.onnx.crisp_scorer`, what the
+the crisp rules evaluated in numpy and as an ONNX graph (`export.crisp.crisp_scorer`, what the
 evaluation's crisp scorer runs), p50/p99 in one run, the calls interleaved (the box's
 speed drifts). A second ONNX graph of the same model
 in training's layout (`export.onnx._Scores`) shows what the deployed graph's rearrangement
@@ -21,6 +21,7 @@ import torch
 
 from export import onnx as onnx_export
 from export import rules
+from export.crisp import crisp_scorer
 from features.catalogue import SIGNAL_NAMES
 from features.predicates import NAMES
 from features.predicates.layer import PredicateLayer
@@ -69,7 +70,7 @@ def main() -> None:
     plain = onnx_export.session(tmp / "plain.onnx", threads=1)
     preds = onnx_export.session(tmp / "predicates.onnx", threads=1)
     crisp_graph = onnx_export.session(
-        onnx_export.crisp_scorer(model, 80, len(SIGNAL_NAMES)).SerializeToString(), threads=1)
+        crisp_scorer(model, 80, len(SIGNAL_NAMES)).SerializeToString(), threads=1)
     formula = rules.extract(model)  # the crisp ensemble formula
     rng = np.random.default_rng(0)
     rows = []

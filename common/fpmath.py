@@ -182,8 +182,10 @@ def hypot(x: float, y: float) -> float:
         return math.inf
     a, b = abs(x), abs(y)
     m = max(a, b)
-    if m > 2.0**500 or (0.0 < m < 2.0**-500):
-        s = 2.0**-600 if m > 1.0 else 2.0**600
-        a, b = a * s, b * s
-        return math.sqrt(a * a + b * b) / s
-    return math.sqrt(a * a + b * b)
+    s = 1.0  # a power of two: scaling by it is exact
+    if m > 2.0**500:
+        s = 2.0**-600
+    elif 0.0 < m < 2.0**-500:
+        s = 2.0**600
+    a, b = a * s, b * s
+    return math.sqrt(a * a + b * b) / s

@@ -13,39 +13,18 @@ from common import fpmath
 _ONE, _TWO = ["float64(float64)"], ["float64(float64, float64)"]
 
 
-@vectorize(_ONE, cache=True, nopython=True)
-def sin(x):
-    return fpmath.sin(x)
+def _ufunc(kernel, signatures: list[str]):
+    """The scalar kernel's own Python source compiled as a numpy ufunc (cached beside it)."""
+    return vectorize(signatures, cache=True, nopython=True)(kernel.py_func)
 
 
-@vectorize(_ONE, cache=True, nopython=True)
-def cos(x):
-    return fpmath.cos(x)
-
-
-@vectorize(_ONE, cache=True, nopython=True)
-def tan(x):
-    return fpmath.tan(x)
-
-
-@vectorize(_ONE, cache=True, nopython=True)
-def arctan(x):
-    return fpmath.atan(x)
-
-
-@vectorize(_TWO, cache=True, nopython=True)
-def arctan2(y, x):
-    return fpmath.atan2(y, x)
-
-
-@vectorize(_ONE, cache=True, nopython=True)
-def arccos(x):
-    return fpmath.acos(x)
-
-
-@vectorize(_TWO, cache=True, nopython=True)
-def hypot(x, y):
-    return fpmath.hypot(x, y)
+sin = _ufunc(fpmath.sin, _ONE)
+cos = _ufunc(fpmath.cos, _ONE)
+tan = _ufunc(fpmath.tan, _ONE)
+arctan = _ufunc(fpmath.atan, _ONE)
+arctan2 = _ufunc(fpmath.atan2, _TWO)
+arccos = _ufunc(fpmath.acos, _ONE)
+hypot = _ufunc(fpmath.hypot, _TWO)
 
 
 def convolve(a, v, mode: str = "full") -> np.ndarray:

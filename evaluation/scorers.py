@@ -34,13 +34,13 @@ class CrispScorer:
     (argmax of every selection gate, sign of every negation weight, exact min/max), which is
     the formula `export.rules` extracts before simplification (tests/export/test_rules.py
     checks the two agree), each member with its own θ. Run by onnxruntime: the deployed
-    scorer's predicate graph with the crisp logic graph (`export.onnx.crisp_scorer`, built
+    scorer's predicate graph with the crisp logic graph (`export.crisp.crisp_scorer`, built
     at load in milliseconds); torch eager where the model's predicate layer has no graph."""
 
     def __init__(self, model_dir: Path | str, threads: int = 1) -> None:
         import torch
 
-        from export.onnx import crisp_scorer
+        from export.crisp import crisp_scorer
         from training.checkpoint import load_checkpoint
 
         torch.set_num_threads(threads)

@@ -1,11 +1,11 @@
 """A precomputed, vectorised index over one nuPlan map: the map side of per-step signals.
 
-`MapIndex.of(nuplan_map)` is built once per `etl.nuplan_map.NuPlanMap` object and cached
+`MapIndex.of(nuplan_map)` is built once per `etl.nuplan.maps.NuPlanMap` object and cached
 while that object lives. Its queries are plain numpy over many points at once, with no shapely
 call per point. The signal code calls them for 15 candidate plans × 80 steps × 4 footprint
 corners at a time, and the ETL calls them for whole logs.
 
-Conventions, as in `etl.nuplan_map`:
+Conventions, as in `etl.nuplan.maps`:
 
 * Points ``xy`` are float64 ``[P, 2]`` in the map's projected CRS, in metres.
 * Angles are in radians, counter-clockwise. Lateral offsets are positive to the left.

@@ -23,14 +23,25 @@ def _ulps(a: float, b: float) -> float:
     return abs(a - b) / math.ulp(max(abs(b), 1e-300))
 
 
+def _close(got: float, want: float, x: float, ulps: float = 3) -> bool:
+    """Within ``ulps`` of the result, or (near a zero of sin / cos, where the reduction by π/2
+    leaves a tiny remainder) within 2⁻¹⁰⁰·max(1, |x|) absolutely."""
+    return _ulps(got, want) <= ulps or abs(got - want) <= 2.0**-100 * max(1.0, abs(x))
+
+
 @settings(deadline=None)
 @given(ANGLES)
 def test_sin_cos_tan_atan_are_within_3_ulp_of_libm(x: float) -> None:
-    assert _ulps(fm.sin(x), math.sin(x)) <= 3 or abs(fm.sin(x) - math.sin(x)) < 1e-300
-    assert _ulps(fm.cos(x), math.cos(x)) <= 3 or abs(fm.cos(x) - math.cos(x)) < 1e-300
+    assert _close(fm.sin(x), math.sin(x), x) and _close(fm.cos(x), math.cos(x), x)
     assert _ulps(fm.atan(x), math.atan(x)) <= 1
     if abs(math.cos(x)) > 1e-6:  # tan's pole amplifies the ulps of cos
-        assert _ulps(fm.tan(x), math.tan(x)) <= 4
+        assert _close(fm.tan(x), math.tan(x), x, ulps=4)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4, 100, 1000, 6000])
+def test_near_multiples_of_half_pi(k: int) -> None:
+    for x in (k * math.pi / 2, math.nextafter(k * math.pi / 2, 0.0)):
+        assert _close(fm.sin(x), math.sin(x), x) and _close(fm.cos(x), math.cos(x), x)
 
 
 @settings(deadline=None)

@@ -1,4 +1,4 @@
-"""nuPlan log DB reader (etl.nuplan_db), writer (etl.nuplan_db_writer) and `flora logs info`."""
+"""nuPlan log DB reader (etl.nuplan.db), writer (etl.nuplan.db_writer) and `flora logs info`."""
 
 from __future__ import annotations
 

@@ -189,7 +189,8 @@ def test_the_deployed_graph_computes_the_trained_function(
     count on several tree levels; 1 member and 2 predicates leave nothing to aggregate. The
     crisp graph on the same predicates (`crisp_scorer`) is the network in hard mode, with
     the plain reading (docs/method.md §5) and with switched-off literals and the ∧ threshold."""
-    from export.onnx import _export_scorer, _LogicGraph, crisp_scorer, session
+    from export.crisp import crisp_scorer
+    from export.onnx import _export_scorer, _LogicGraph, session
     from features.predicates.layer import PredicateLayer
 
     pool = ["InDrivable", "SafeTTC", "Comfortable", "TrafficLightRed", "LeadClose", "EgoFast",
