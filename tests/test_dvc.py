@@ -5,6 +5,8 @@ import is stale. Without this, an edit of e.g. `features/tensors.py` (read by `t
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import yaml
 from code_graph import ROOT, code_of
@@ -75,3 +77,32 @@ def test_the_tensor_readers_do_not_depend_on_the_etl_code() -> None:
     assert geometry
     assert {s for s in ENTRY if code_deps(ENTRY[s]) & geometry} == {
         "etl", "negatives", "evaluate", "report"}
+
+
+def write_code_deps(path: Path = ROOT / "dvc.yaml") -> None:
+    """Rewrite each stage's ``.py`` deps in dvc.yaml to what `code_deps` finds (the data
+    deps, their order and every other line stay): ``python tests/test_dvc.py``."""
+    import re
+
+    out, stage, indent, listed = [], None, None, False
+    for line in path.read_text().splitlines(keepends=True):
+        if m := re.match(r"^  (\w+):\s*$", line):
+            stage = m.group(1) if m.group(1) in ENTRY else stage
+        if m := re.match(r"^(\s+)deps:\s*$", line):
+            indent, listed = m.group(1) + "  ", False
+            out.append(line)
+            continue
+        if indent and (m := re.match(rf"^{indent}- (\S+)\s*$", line)):
+            if m.group(1).endswith(".py"):
+                if not listed:
+                    out.extend(f"{indent}- {p}\n" for p in sorted(code_deps(ENTRY[stage])))
+                    listed = True
+                continue
+        elif indent and not line.startswith(indent):
+            indent = None
+        out.append(line)
+    path.write_text("".join(out))
+
+
+if __name__ == "__main__":
+    write_code_deps()
