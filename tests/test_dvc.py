@@ -79,6 +79,18 @@ def test_the_tensor_readers_do_not_depend_on_the_etl_code() -> None:
         "etl", "negatives", "evaluate", "report"}
 
 
+def test_the_etl_resume_markers_are_not_part_of_the_outputs() -> None:
+    """The per-log markers carry a fingerprint of the ETL code: counted in the outputs' hashes,
+    a docstring edit of that code re-ran train, export and critic on byte-identical tensors."""
+    from features.tensors import MARKERS
+
+    ignored = {ln.strip() for ln in (ROOT / ".dvcignore").read_text().splitlines()
+               if ln.strip() and not ln.startswith("#")}
+    for stage in ("etl", "negatives"):
+        for out in STAGES[stage]["outs"]:
+            assert f"{out}/{MARKERS}" in ignored, f".dvcignore misses {out}/{MARKERS}"
+
+
 def write_code_deps(path: Path = ROOT / "dvc.yaml") -> None:
     """Rewrite each stage's ``.py`` deps in dvc.yaml to what `code_deps` finds (the data
     deps, their order and every other line stay): ``python tests/test_dvc.py``."""
