@@ -241,8 +241,10 @@ stages:
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
+      - evaluation/runs.py
       - evaluation/scorers.py
       - evaluation/stage.py
+      - evaluation/summary.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -328,8 +330,10 @@ stages:
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
       - evaluation/report.py
+      - evaluation/runs.py
       - evaluation/scorers.py
       - evaluation/stage.py
+      - evaluation/summary.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py

@@ -146,5 +146,13 @@ evaluation:
   ablation_num_proposals: [3, 5, 10, 15, 20, 30]
   ablation_replan_hz: [20.0, 10.0, 5.0]
   ablation_proposers: [pdm, at]
+  scenario_list: null             # a committed scenario list (JSON), or null: the seeded pick above
+  ablation_scorers: [sln]
+  bootstrap_resamples: 10000       # every interval: percentile bootstrap over scenarios
+  interval_level: 0.95
   seed: 0
   workers: 2
+
+executor:                          # where ETL logs and evaluation scenarios run; results do not depend on it
+  backend: process                 # process | ray (pip install '.[ray]')
+  ray_address: null                # an existing cluster, e.g. ray://head:10001; null: a local ray.init()

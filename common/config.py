@@ -191,8 +191,27 @@ class EvaluationConfig(_Section):
     ablation_num_proposals: list[int] = _f("proposal counts of the #proposals ablation")
     ablation_replan_hz: list[float] = _f("re-planning rates of the re-planning ablation")
     ablation_proposers: list[Literal["pdm", "at"]] = _f("proposers of the proposer ablation")
-    seed: int = _f("seed of the scenario pick")
-    workers: int = _f("spawn-based worker processes (one scenario each)", ge=1)
+    scenario_list: Path | None = _f(
+        "a fixed, committed list of scenarios (JSON) to evaluate instead of a seeded pick of "
+        "`scenarios_per_type` (relative to params.yaml's directory)"
+    )
+    ablation_scorers: list[Literal["sln", "crisp", "er", "nc"]] = _f(
+        "scorers the ablations run (non-reactive)"
+    )
+    bootstrap_resamples: int = _f("bootstrap resamples of every interval", ge=100)
+    interval_level: float = _f("coverage of the bootstrap intervals", gt=0.5, lt=1.0)
+    seed: int = _f("seed of the scenario pick and the bootstrap")
+    workers: int = _f("worker processes or Ray tasks in flight (one scenario each)", ge=1)
+
+
+class ExecutorConfig(_Section):
+    """Where the ETL's logs and the evaluation's scenarios run. The results do not depend on
+    it (so no DVC stage lists it)."""
+
+    backend: Literal["process", "ray"] = _f(
+        "process: a local spawn-based pool; ray: Ray tasks (`pip install '.[ray]'`)"
+    )
+    ray_address: str | None = _f("an existing Ray cluster (None: a local ray.init())")
 
 
 class FloraConfig(_Section):
@@ -206,11 +225,17 @@ class FloraConfig(_Section):
     predicates: PredicatesConfig
     critic: CriticConfig
     evaluation: EvaluationConfig
+    executor: ExecutorConfig
     root: Path = Field(Path("."), exclude=True, description="directory of params.yaml")
 
     def path(self, name: str) -> Path:
         """Absolute path of ``paths.<name>``."""
         p = getattr(self.paths, name)
+        return p if p.is_absolute() else (self.root / p).resolve()
+
+    def resolve(self, p: Path | str) -> Path:
+        """A path of params.yaml (other than ``paths.*``) made absolute against its directory."""
+        p = Path(p)
         return p if p.is_absolute() else (self.root / p).resolve()
 
 

@@ -12,21 +12,17 @@ what `dvc metrics show` shows) and ``<reports>/eval_scenarios.json`` (every run'
 
 from __future__ import annotations
 
-import json
 import logging
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import polars as pl
 
 from common.config import FloraConfig
+from evaluation.runs import DEFAULT_VARIANT, sim_config, variants
 
 logger = logging.getLogger(__name__)
-
-DEFAULT_VARIANT = "default"
-
 
 def pick_scenarios(cfg: FloraConfig, data_dir: Path, logs_dir: Path) -> pl.DataFrame:
     """Test windows that start a scenario: per type, a seeded pick of windows whose log holds
@@ -81,39 +77,6 @@ def _log_frames(logs_dir: Path, names: list[str]) -> dict[str, int]:
     return out
 
 
-def variants(cfg: FloraConfig) -> dict[str, dict]:
-    """The ablation variants: name → SimConfig overrides (the default one included)."""
-    e = cfg.evaluation
-    out: dict[str, dict] = {}
-    for n in e.ablation_num_proposals:
-        out[f"num_proposals={n}"] = {"num_proposals": n}
-    for hz in e.ablation_replan_hz:
-        out[f"replan_hz={hz:g}"] = {"replan_hz": hz}
-    for p in e.ablation_proposers:
-        out[f"proposer={p}"] = {"proposer": p}
-    return out
-
-
-def _sim_config(cfg: FloraConfig, overrides: dict | None = None):
-    from evaluation.planning.simulator import SimConfig
-
-    e = cfg.evaluation
-    o = {"num_proposals": e.num_proposals, "replan_hz": e.replan_hz, "proposer": e.proposer,
-         **(overrides or {})}
-    every = max(1, int(round(cfg.etl.hz / o["replan_hz"])))
-    return SimConfig(
-        steps=int(round(e.scenario_s * cfg.etl.hz)),
-        horizon=cfg.etl.window_steps,
-        replan_every=every,
-        proposer=o["proposer"],
-        num_proposals=o["num_proposals"],
-        speed_fractions=tuple(e.proposals.speed_fractions),
-        lateral_offsets_m=tuple(e.proposals.lateral_offsets_m),
-        at_accels_mps2=tuple(e.proposals.at_accels_mps2),
-        at_durations_s=tuple(e.proposals.at_durations_s),
-    )
-
-
 def load_scenario(db: Path, maps_dir: Path, start_frame: int, steps: int, dt_s: float):
     """(log, scene of ``steps`` frames from ``start_frame`` with its scene's route, the ego's
     state at the start) of one logged scenario."""
@@ -148,7 +111,7 @@ def run_scenario(job: tuple) -> list[dict]:
     cfg = FloraConfig.model_validate_json(cfg_json)
     e = cfg.evaluation
     typ, f0 = row["scenario_type"], int(row["start_frame"])
-    base = _sim_config(cfg)
+    base = sim_config(cfg)
     dt = 1.0 / cfg.etl.hz
     log, scene, ego0 = load_scenario(Path(logs_dir) / f"{row['log_name']}.db", Path(maps_dir),
                                      f0, base.steps + base.horizon, dt)
@@ -169,7 +132,7 @@ def run_scenario(job: tuple) -> list[dict]:
     same_as_default = []  # ablation variants that are the default configuration
     if ablate and "sln" in scorers:
         for name, o in variants(cfg).items():
-            sc = _sim_config(cfg, o)
+            sc = sim_config(cfg, o)
             if sc != base:
                 runs.append(("sln", "non_reactive", name, sc))
             else:
@@ -217,79 +180,10 @@ def run(cfg: FloraConfig, *, progress: bool = True) -> dict:
     records = [r for rs in map_jobs(run_scenario, jobs, e.workers, "evaluate scenarios",
                                     progress, unit="scenario") for r in rs]
     records.sort(key=lambda r: (r["scenario_id"], r["scorer"], r["mode"], r["variant"]))
+    from evaluation.summary import summarise
+
     summary = summarise(cfg, records)
     summary["wall_s"] = time.perf_counter() - started
     write_json(cfg.path("metrics") / "eval.json", summary)
     write_json(cfg.path("reports") / "eval_scenarios.json", records)
     return summary
-
-
-def _mean(xs: list[float]) -> float | None:
-    return float(np.mean(xs)) if xs else None
-
-
-def summarise(cfg: FloraConfig, records: list[dict]) -> dict:
-    """Headline, per-type and ablation tables from the per-run records."""
-    mode_key = {"non_reactive": "cls_nr", "reactive": "cls_r", "log": "expert"}
-    default = [r for r in records if r["variant"] == DEFAULT_VARIANT]
-    scorers = sorted({r["scorer"] for r in default if r["scorer"] != "expert"})
-    headline: dict[str, dict] = {"cls_nr": {}, "cls_r": {}}
-    for mode in ("non_reactive", "reactive"):
-        for s in scorers:
-            headline[mode_key[mode]][s] = _mean(
-                [r["score"] for r in default if r["scorer"] == s and r["mode"] == mode])
-    headline["expert"] = _mean([r["score"] for r in default if r["scorer"] == "expert"])
-    per_type: dict[str, dict] = {}
-    for typ in cfg.scenarios.types:
-        rs = [r for r in default if r["scenario_type"] == typ]
-        if not rs:
-            continue
-        entry: dict = {"scenarios": len({r["scenario_id"] for r in rs}),
-                       "expert": _mean([r["score"] for r in rs if r["scorer"] == "expert"])}
-        for mode in ("non_reactive", "reactive"):
-            entry[mode_key[mode]] = {
-                s: _mean([r["score"] for r in rs if r["scorer"] == s and r["mode"] == mode])
-                for s in scorers}
-        entry["complexity"] = _complexity(cfg.path("models") / typ / "rules.json")
-        per_type[typ] = entry
-    ablations: dict[str, dict] = {}
-    abl_ids = {r["scenario_id"] for r in records if r["variant"] in variants(cfg)}
-    for name in variants(cfg):
-        axis, value = name.split("=")
-        ablations.setdefault(axis, {})[value] = _mean(
-            [r["score"] for r in records if r["variant"] == name])
-    sims = [r for r in records if r.get("wall_s")]
-    split: dict[str, float] = {}
-    for r in sims:
-        for k, v in r["timing_s"].items():
-            split[k] = split.get(k, 0.0) + v
-    speed = {
-        scorer: (sum(r["sim_s"] for r in sims if r["scorer"] == scorer)
-                 / max(sum(r["wall_s"] for r in sims if r["scorer"] == scorer), 1e-9))
-        for scorer in scorers}
-    return {
-        "headline": headline,
-        "per_type": per_type,
-        "ablations": {"scenarios": len(abl_ids), **ablations},
-        "speed": {"x_realtime_per_core": speed,
-                  "split_s": {k: round(v, 3) for k, v in split.items()}},
-        "config": {"scenario_s": cfg.evaluation.scenario_s, **asdict(_sim_config(cfg))},
-    }
-
-
-def _complexity(rules_json: Path) -> dict | None:
-    if not rules_json.exists():
-        return None
-    doc = json.loads(rules_json.read_text())
-    ens = doc.get("ensemble", {})
-    members = doc.get("members", [])
-    sizes = [m["complexity"]["rules"] for m in members  # a ⊥ member's "⊤ → ⊥" is no rule set
-             if (m.get("complexity") or {}).get("rules") is not None and not m.get("contradiction")]
-    return {
-        **(ens.get("complexity") or {}),
-        "trivial": ens.get("trivial"),
-        "contradiction": ens.get("contradiction"),
-        "member_rules_median": float(np.median(sizes)) if sizes else None,
-        "member_conflicts": len(ens.get("member_conflicts") or []),
-        "bottom_members": sum(bool(m.get("contradiction")) for m in members),
-    }
