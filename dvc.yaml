@@ -37,6 +37,7 @@ stages:
       - data/synth/logs
       - data/synth/maps
       - common/atomic.py
+      - common/fingerprint.py
       - common/fpmath.py
       - common/fpnumpy.py
       - common/pool.py
@@ -79,6 +80,7 @@ stages:
       - data/synth/logs
       - data/synth/maps
       - common/atomic.py
+      - common/fingerprint.py
       - common/fpmath.py
       - common/fpnumpy.py
       - common/pool.py
@@ -214,6 +216,7 @@ stages:
       - data/predicates
       - models
       - common/atomic.py
+      - common/fingerprint.py
       - common/fpmath.py
       - common/fpnumpy.py
       - common/pool.py
@@ -241,7 +244,9 @@ stages:
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
+      - evaluation/records.py
       - evaluation/runs.py
+      - evaluation/scenarios.py
       - evaluation/scorers.py
       - evaluation/stage.py
       - evaluation/summary.py
@@ -302,6 +307,7 @@ stages:
       - metrics/train
       - metrics/critic
       - common/atomic.py
+      - common/fingerprint.py
       - common/fpmath.py
       - common/fpnumpy.py
       - common/pool.py
@@ -329,8 +335,10 @@ stages:
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
+      - evaluation/records.py
       - evaluation/report.py
       - evaluation/runs.py
+      - evaluation/scenarios.py
       - evaluation/scorers.py
       - evaluation/stage.py
       - evaluation/summary.py

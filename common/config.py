@@ -10,6 +10,7 @@ directory (and under ``dvc exp run --temp``).
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -257,29 +258,55 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key.strip(), yaml.safe_load(raw)
 
 
-def load_config(
-    params: Path | str | None = None, overrides: list[str] | dict[str, Any] | None = None
-) -> FloraConfig:
-    """Load params.yaml (default: $FLORA_PARAMS or ./params.yaml) and apply dotted overrides."""
-    path = Path(params or os.environ.get("FLORA_PARAMS", "params.yaml")).resolve()
-    if path.exists():
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ConfigError(f"{path}: expected a mapping at the top level")
-    else:
+def _read_params(path: Path) -> dict[str, Any]:
+    if not path.exists():
         raise ConfigError(
             f"{path}: params file not found (run from the repository root, pass --params, or "
             "set $FLORA_PARAMS)"
         )
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    return data
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any], model: type[BaseModel]) -> None:
+    """``over`` into ``base``: a section (a typed sub-config) merges key by key; any other
+    value, mappings such as ``etl.split`` included, replaces the base's."""
+    for key, value in over.items():
+        field = model.model_fields.get(key)
+        sub = field.annotation if field else None
+        if (isinstance(value, dict) and isinstance(base.get(key), dict)
+                and isinstance(sub, type) and issubclass(sub, BaseModel)):
+            _merge(base[key], value, sub)
+        else:
+            base[key] = value
+
+
+def load_config(
+    params: Path | str | Sequence[Path | str] | None = None,
+    overrides: list[str] | dict[str, Any] | None = None,
+) -> FloraConfig:
+    """Load params.yaml (default: $FLORA_PARAMS or ./params.yaml) and apply dotted overrides.
+
+    Several files layer in order: each later one (a profile such as
+    ``profiles/decisive/params.yaml``) overrides the keys it sets, section by section; relative
+    paths in any of them are relative to the first file's directory."""
+    if params is None or isinstance(params, (str, Path)):
+        params = [params or os.environ.get("FLORA_PARAMS", "params.yaml")]
+    paths = [Path(p).resolve() for p in params]
+    data = _read_params(paths[0])
+    for path in paths[1:]:
+        _merge(data, _read_params(path), FloraConfig)
     items = (
         overrides.items() if isinstance(overrides, dict) else map(parse_override, overrides or [])
     )
     for key, value in items:
         _set_dotted(data, key, value)
     try:
-        return FloraConfig(**data, root=path.parent)
+        return FloraConfig(**data, root=paths[0].parent)
     except ValidationError as exc:
-        raise ConfigError(f"{path}: {exc}") from exc
+        raise ConfigError(f"{' + '.join(map(str, paths))}: {exc}") from exc

@@ -1,13 +1,17 @@
 """`flora evaluate`: closed-loop comparison of the scorers on held-out test scenarios.
 
-For each scenario type, ``evaluation.scenarios_per_type`` test-split windows (seeded pick,
-distinct logs first; never tuned on) start a 15 s closed-loop run per scorer (SLN, its crisp
-rules, ER, NC) and mode (non-reactive → CLS-NR, reactive → CLS-R); the logged expert over the
-same 15 s is the reference. The ablations (proposal count, re-planning rate, proposer) run the
-SLN scorer non-reactively on ``ablation_scenarios_per_type`` of them.
+The scenarios are a committed list (``evaluation.scenario_list``, `evaluation.scenarios`) or a
+seeded pick of ``evaluation.scenarios_per_type`` test windows per type. Each starts a 15 s
+closed-loop run per scorer (SLN, its crisp rules, ER, NC) and mode (non-reactive → CLS-NR,
+reactive → CLS-R); the logged expert over the same 15 s is the reference. The ablations
+(proposal count, re-planning rate, proposer) run the ``ablation_scorers`` non-reactively on the
+first ``ablation_scenarios_per_type`` scenarios of each type. Scenarios run on a process pool
+or on Ray (`common.pool`); each one's records are stored as it completes
+(`evaluation.records`), so a restarted run skips what is done, and a scenario whose log or map
+cannot be read is reported and skipped.
 
-Outputs: ``metrics/eval.json`` (headline and per-type scores, ablations, simulation speed;
-what `dvc metrics show` shows) and ``<reports>/eval_scenarios.json`` (every run's metrics).
+Outputs: ``metrics/eval.json`` (what `dvc metrics show` shows) and the report files of
+`evaluation.summary`, with the run's time and host.
 """
 
 from __future__ import annotations
@@ -20,62 +24,10 @@ import numpy as np
 import polars as pl
 
 from common.config import FloraConfig
+from common.errors import FloraInputError
 from evaluation.runs import DEFAULT_VARIANT, sim_config, variants
 
 logger = logging.getLogger(__name__)
-
-def pick_scenarios(cfg: FloraConfig, data_dir: Path, logs_dir: Path) -> pl.DataFrame:
-    """Test windows that start a scenario: per type, a seeded pick of windows whose log holds
-    the scenario plus one proposal horizon, spread over distinct logs first."""
-    import pyarrow.dataset as ds
-
-    e = cfg.evaluation
-    need = int(round(e.scenario_s * cfg.etl.hz)) + cfg.etl.window_steps
-    cols = ["window_id", "log_name", "map_name", "start_frame", "split"]
-    rows = []
-    for typ in cfg.scenarios.types:
-        part = Path(data_dir) / f"scenario_type={typ}"
-        if not part.exists():
-            logger.warning("%s: no windows of type %s", data_dir, typ)
-            continue
-        t = ds.dataset(part, format="parquet").to_table(
-            columns=cols, filter=ds.field("split") == e.split)
-        rows.append(pl.from_arrow(t).with_columns(pl.lit(typ).alias("scenario_type")))
-    if not rows:
-        raise FileNotFoundError(f"{data_dir}: no {e.split} windows of any scenario type")
-    windows = pl.concat(rows).sort("window_id")
-    frames = _log_frames(logs_dir, windows["log_name"].unique().to_list())
-    windows = windows.with_columns(
-        pl.col("log_name").replace_strict(frames, default=0).alias("log_frames"))
-    windows = windows.filter(pl.col("start_frame") + need <= pl.col("log_frames"))
-    rng = np.random.default_rng(e.seed)
-    picked = []
-    for typ in cfg.scenarios.types:
-        w = windows.filter(pl.col("scenario_type") == typ)
-        if w.is_empty():
-            logger.warning("type %s: no test window leaves %d frames of log", typ, need)
-            continue
-        order = rng.permutation(len(w))
-        # round-robin over logs in the shuffled order: distinct logs first
-        w = w[order].with_columns(pl.int_range(pl.len()).over("log_name").alias("_rank"))
-        w = w.sort(["_rank"], maintain_order=True).head(e.scenarios_per_type)
-        picked.append(w.drop("_rank"))
-    return pl.concat(picked)
-
-
-def _log_frames(logs_dir: Path, names: list[str]) -> dict[str, int]:
-    from etl.nuplan.db import read_log_meta
-
-    out = {}
-    for name in names:
-        db = Path(logs_dir) / f"{name}.db"
-        try:
-            out[name] = int(read_log_meta(db).n_frames)
-        except Exception as exc:  # a bad log: reported, its scenarios skipped
-            logger.warning("%s: skipped (%s)", db, exc)
-            out[name] = 0
-    return out
-
 
 def load_scenario(db: Path, maps_dir: Path, start_frame: int, steps: int, dt_s: float):
     """(log, scene of ``steps`` frames from ``start_frame`` with its scene's route, the ego's
@@ -97,9 +49,22 @@ def load_scenario(db: Path, maps_dir: Path, start_frame: int, steps: int, dt_s: 
                                 e0["yaw_rate"])
 
 
-def run_scenario(job: tuple) -> list[dict]:
-    """Worker (spawn-safe): every scorer × mode, the expert, and the ablations of one
-    scenario. Returns one record per run."""
+def run_scenario(job: tuple) -> dict:
+    """Worker (spawn- and Ray-safe): every scorer × mode, the expert, and the ablations of one
+    scenario. Returns ``{"scenario_id", "records": [one per run]}``, or ``{"scenario_id",
+    "error"}`` where the scenario's log or map cannot be read."""
+    cfg_json, row, logs_dir, maps_dir, models_dir, ablate = job
+    cfg = FloraConfig.model_validate_json(cfg_json)
+    try:
+        return {"scenario_id": row["scenario_id"],
+                "records": _scenario_records(cfg, row, logs_dir, maps_dir, models_dir, ablate)}
+    except (FloraInputError, OSError) as exc:
+        logger.warning("scenario %s skipped: %s", row["scenario_id"], exc)
+        return {"scenario_id": row["scenario_id"], "error": f"{type(exc).__name__}: {exc}"}
+
+
+def _scenario_records(cfg: FloraConfig, row: dict, logs_dir: str, maps_dir: str,
+                      models_dir: str, ablate: bool) -> list[dict]:
     from dataclasses import replace
 
     from evaluation.metrics import scenario_metrics, trajectory_of
@@ -107,8 +72,6 @@ def run_scenario(job: tuple) -> list[dict]:
     from evaluation.scorers import make_scorer
     from features.scenes import ego_plan
 
-    cfg_json, row, logs_dir, maps_dir, models_dir, ablate = job
-    cfg = FloraConfig.model_validate_json(cfg_json)
     e = cfg.evaluation
     typ, f0 = row["scenario_type"], int(row["start_frame"])
     base = sim_config(cfg)
@@ -117,8 +80,8 @@ def run_scenario(job: tuple) -> list[dict]:
                                      f0, base.steps + base.horizon, dt)
     expert = trajectory_of(ego_plan(log, f0, base.steps), dt)
     log_agents = scene.window(0, base.steps).agents
-    meta = {"scenario_id": row["window_id"], "scenario_type": typ, "log_name": row["log_name"],
-            "start_frame": f0}
+    meta = {"scenario_id": row["scenario_id"], "scenario_type": typ,
+            "log_name": row["log_name"], "start_frame": f0}
     records = [{**meta, "scorer": "expert", "mode": "log", "variant": DEFAULT_VARIANT,
                 **scenario_metrics(expert, log_agents, expert, scene.index, scene.route_mask)}]
     model_dir = Path(models_dir) / typ
@@ -129,14 +92,17 @@ def run_scenario(job: tuple) -> list[dict]:
         except FileNotFoundError as exc:
             logger.warning("%s: scorer %s unavailable (%s)", model_dir, kind, exc)
     runs = [(kind, mode, DEFAULT_VARIANT, base) for kind in scorers for mode in e.modes]
-    same_as_default = []  # ablation variants that are the default configuration
-    if ablate and "sln" in scorers:
+    same_as_default = []  # (scorer, variant) of ablation variants that are the default run
+    for kind in (k for k in e.ablation_scorers if k in scorers) if ablate else ():
         for name, o in variants(cfg).items():
             sc = sim_config(cfg, o)
             if sc != base:
-                runs.append(("sln", "non_reactive", name, sc))
+                runs.append((kind, "non_reactive", name, sc))
             else:
-                same_as_default.append(name)
+                same_as_default.append((kind, name))
+    if same_as_default and "non_reactive" not in e.modes:
+        runs += [(kind, "non_reactive", "_ablation_base", base)
+                 for kind in sorted({k for k, _ in same_as_default})]
     for kind, mode, variant, sc in runs:
         sc = replace(sc, reactive=(mode == "reactive"))
         started = time.perf_counter()
@@ -148,42 +114,86 @@ def run_scenario(job: tuple) -> list[dict]:
                         "timing_s": r.timing_s,
                         **scenario_metrics(ego, r.agents, expert, scene.index,
                                            scene.route_mask)})
-    if same_as_default and "non_reactive" not in e.modes:
-        runs_nr = simulate(scene, ego0, scorers["sln"], base, scene.route_mask)
-        records.append({**meta, "scorer": "sln", "mode": "non_reactive",
-                        "variant": "_ablation_base", "wall_s": 0.0, "sim_s": 0.0,
-                        "timing_s": {}, **scenario_metrics(
-                            trajectory_of(runs_nr.as_plans(), dt), runs_nr.agents, expert,
-                            scene.index, scene.route_mask)})
-    for name in same_as_default:
-        src = next(r for r in records if r["scorer"] == "sln" and r["mode"] == "non_reactive"
+    for kind, name in same_as_default:
+        src = next(r for r in records if r["scorer"] == kind and r["mode"] == "non_reactive"
                    and r["variant"] in (DEFAULT_VARIANT, "_ablation_base"))
         records.append({**src, "variant": name, "wall_s": 0.0, "sim_s": 0.0, "timing_s": {}})
     return records
 
 
-def run(cfg: FloraConfig, *, progress: bool = True) -> dict:
-    """The stage: pick scenarios, simulate (spawn pool), write metrics/eval.json."""
-    from common.atomic import write_json
-    from common.pool import map_jobs
+def scenario_jobs(cfg: FloraConfig) -> pl.DataFrame:
+    """The scenarios to run (the committed list, or the seeded pick) with their ``ablate``
+    flag: the first ``ablation_scenarios_per_type`` of each type."""
+    from evaluation.scenarios import pick_scenarios, read_list
 
     e = cfg.evaluation
-    data_dir, logs_dir = cfg.path("predicates"), cfg.path("logs")
-    picked = pick_scenarios(cfg, data_dir, logs_dir)
-    first_per_type = picked.with_columns(
+    if e.scenario_list is not None:
+        picked = read_list(cfg.resolve(e.scenario_list), cfg)
+    else:
+        picked = pick_scenarios(cfg, cfg.path("predicates"), cfg.path("logs"))
+    return picked.with_columns(
         (pl.int_range(pl.len()).over("scenario_type") < e.ablation_scenarios_per_type)
         .alias("ablate"))
-    cfg_json = cfg.model_dump_json()
-    jobs = [(cfg_json, row, str(logs_dir), str(cfg.path("maps")), str(cfg.path("models")),
-             bool(row["ablate"])) for row in first_per_type.iter_rows(named=True)]
-    started = time.perf_counter()
-    records = [r for rs in map_jobs(run_scenario, jobs, e.workers, "evaluate scenarios",
-                                    progress, unit="scenario") for r in rs]
-    records.sort(key=lambda r: (r["scenario_id"], r["scorer"], r["mode"], r["variant"]))
+
+
+def run(cfg: FloraConfig, *, progress: bool = True) -> dict:
+    """The stage: the scenarios, each simulated on a worker and its records stored as it
+    completes (a restarted run skips the stored ones), then the summary and its files."""
+    import datetime
+    import os
+    import platform
+
+    from common.atomic import write_json
+    from common.pool import iter_jobs
+    from evaluation.records import RecordStore, fingerprint
     from evaluation.summary import summarise
 
+    e = cfg.evaluation
+    started_at = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    started = time.perf_counter()
+    todo = scenario_jobs(cfg)
+    ids = todo["scenario_id"].to_list()
+    store = RecordStore(cfg.path("reports") / "records",
+                        fingerprint(cfg, todo["scenario_type"].to_list()))
+    done = store.done(ids)
+    cfg_json = cfg.model_dump_json()
+    rows = [row for row in todo.iter_rows(named=True) if row["scenario_id"] not in done]
+    jobs = [(cfg_json, row, str(cfg.path("logs")), str(cfg.path("maps")),
+             str(cfg.path("models")), bool(row["ablate"])) for row in rows]
+    if done:
+        logger.info("%d of %d scenarios already done (%s)", len(done), len(ids), store.dir)
+    failed = {}
+    for _, out in iter_jobs(run_scenario, jobs, e.workers, "evaluate scenarios", progress,
+                            unit="scenario", backend=cfg.executor.backend,
+                            ray_address=cfg.executor.ray_address):
+        if "error" in out:
+            failed[out["scenario_id"]] = out["error"]
+        else:
+            store.put(out["scenario_id"], out["records"])
+            done[out["scenario_id"]] = out["records"]
+    if not failed:
+        store.drop_others()
+    records = [r for sid in ids if sid in done for r in done[sid]]
+    records.sort(key=lambda r: (r["scenario_id"], r["scorer"], r["mode"], r["variant"]))
     summary = summarise(cfg, records)
     summary["wall_s"] = time.perf_counter() - started
+    summary["run"] = {"started": started_at, "host": platform.node(),
+                      "cpu": _cpu_model(), "cores": os.cpu_count(),
+                      "backend": cfg.executor.backend, "workers": e.workers,
+                      "scenarios": len(ids), "resumed": len(ids) - len(rows),
+                      "skipped": dict(sorted(failed.items()))}
     write_json(cfg.path("metrics") / "eval.json", summary)
     write_json(cfg.path("reports") / "eval_scenarios.json", records)
     return summary
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()

@@ -11,7 +11,6 @@ same inputs give byte-identical files. A bad log is reported and skipped.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import logging
@@ -28,6 +27,7 @@ import pyarrow.parquet as pq
 from common.atomic import write_atomic, write_json
 from common.config import FloraConfig
 from common.errors import FloraInputError
+from common.fingerprint import source_digest
 from common.pool import map_jobs
 from etl.nuplan.db import read_log, read_log_meta
 from etl.nuplan.maps import load_map, map_file
@@ -51,18 +51,11 @@ class LogResult:
     reused: bool = False
 
 
-@functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """sha256 of the source of the packages that decide a window's content (etl/, features/):
-    part of every log's marker, so a re-run after a code change redoes the logs instead of
-    keeping parts that the old code wrote."""
-    h = hashlib.sha256()
-    root = Path(__file__).resolve().parent.parent
-    for package in ("etl", "features"):
-        for src in sorted((root / package).rglob("*.py")):
-            h.update(src.relative_to(root).as_posix().encode())
-            h.update(src.read_bytes())
-    return h.hexdigest()
+    """sha256 of the source of the code that decides a window's content (common/, etl/,
+    features/): part of every log's marker, so a re-run after a code change redoes the logs
+    instead of keeping parts that the old code wrote."""
+    return source_digest(("common", "etl", "features"))
 
 
 def log_fingerprint(db: Path, cfg: FloraConfig, maps_dir: Path) -> str:
@@ -239,7 +232,8 @@ def run(
     out_dir = Path(out_dir or cfg.path("predicates"))
     dbs, splits, jobs = log_jobs(cfg, logs_dir, maps_dir, out_dir)
     results: list[LogResult] = map_jobs(
-        _process, jobs, workers or cfg.etl.workers, "etl logs", progress
+        _process, jobs, workers or cfg.etl.workers, "etl logs", progress,
+        backend=cfg.executor.backend, ray_address=cfg.executor.ray_address,
     )
     results.sort(key=lambda r: r.log_name)
     _remove_stale(out_dir, {d.stem for d in dbs})

@@ -164,7 +164,8 @@ def run(
     """Write the perturbed windows of every log; returns a summary (also written as JSON)."""
     out_dir = Path(out_dir or cfg.path("negatives"))
     dbs, splits, jobs = log_jobs(cfg, logs_dir, maps_dir, out_dir)
-    results = map_jobs(_process, jobs, workers or cfg.etl.workers, "negatives", progress)
+    results = map_jobs(_process, jobs, workers or cfg.etl.workers, "negatives", progress,
+                       backend=cfg.executor.backend, ray_address=cfg.executor.ray_address)
     current = {d.stem for d in dbs}
     for part in out_dir.glob("scenario_type=*/part-*.parquet"):
         if part.stem[len("part-") :] not in current:

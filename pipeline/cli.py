@@ -34,7 +34,21 @@ console = Console()
 err_console = Console(stderr=True)
 
 ParamsOpt = Annotated[
-    Path | None, typer.Option("--params", help="params.yaml to read (default ./params.yaml).")
+    list[Path] | None,
+    typer.Option(
+        "--params",
+        help="params.yaml to read (default ./params.yaml); repeat to layer a profile on it, "
+        "e.g. --params params.yaml --params profiles/decisive/params.yaml.",
+    ),
+]
+ExecutorOpt = Annotated[
+    str | None,
+    typer.Option("--executor", help="process (a local pool) or ray (default: executor.backend)."),
+]
+RayAddressOpt = Annotated[
+    str | None,
+    typer.Option("--ray-address",
+                 help="An existing Ray cluster (default: executor.ray_address; none: local)."),
 ]
 SetOpt = Annotated[
     list[str] | None,
@@ -44,7 +58,8 @@ SetOpt = Annotated[
 ]
 
 
-def _config(params: Path | None, overrides: list[str] | None, **extra: object) -> FloraConfig:
+def _config(params: list[Path] | None, overrides: list[str] | None, **extra: object
+            ) -> FloraConfig:
     merged = list(overrides or []) + [
         f"{k}={json.dumps(v)}" for k, v in extra.items() if v is not None
     ]
@@ -143,13 +158,16 @@ def etl(
     workers: Annotated[
         int | None, typer.Option(help="Worker processes (default: etl.workers).")
     ] = None,
+    executor: ExecutorOpt = None,
+    ray_address: RayAddressOpt = None,
     params: ParamsOpt = None,
     overrides: SetOpt = None,
 ) -> None:
     """Cut scenario windows from nuPlan logs and write Parquet predicate tensors + manifest.json."""
     from features import etl as etl_stage
 
-    cfg = _config(params, overrides)
+    cfg = _config(params, overrides, **{"executor.backend": executor,
+                                        "executor.ray_address": ray_address})
     try:
         manifest = etl_stage.run(cfg, logs_dir=logs, maps_dir=maps, out_dir=out, workers=workers)
     except (FileNotFoundError, ValueError) as exc:
@@ -184,13 +202,16 @@ def negatives(
     workers: Annotated[
         int | None, typer.Option(help="Worker processes (default: etl.workers).")
     ] = None,
+    executor: ExecutorOpt = None,
+    ray_address: RayAddressOpt = None,
     params: ParamsOpt = None,
     overrides: SetOpt = None,
 ) -> None:
     """Score perturbed versions of the windows (offset, speeding, harsh brake, swerve, off-road)."""
     from features import negatives as neg
 
-    cfg = _config(params, overrides)
+    cfg = _config(params, overrides, **{"executor.backend": executor,
+                                        "executor.ray_address": ray_address})
     try:
         summary = neg.run(cfg, logs_dir=logs, maps_dir=maps, out_dir=out, workers=workers)
     except (FileNotFoundError, ValueError) as exc:
@@ -378,6 +399,8 @@ def critic(
 
 @app.command()
 def evaluate(
+    executor: ExecutorOpt = None,
+    ray_address: RayAddressOpt = None,
     params: ParamsOpt = None,
     overrides: SetOpt = None,
 ) -> None:
@@ -385,7 +408,8 @@ def evaluate(
     CLS-R, ablations; metrics/eval.json and reports/eval_scenarios.json."""
     from evaluation import stage as eval_stage
 
-    cfg = _config(params, overrides)
+    cfg = _config(params, overrides, **{"executor.backend": executor,
+                                        "executor.ray_address": ray_address})
     try:
         summary = eval_stage.run(cfg)
     except (FileNotFoundError, ValueError) as exc:
@@ -409,6 +433,34 @@ def evaluate(
     speed = summary["speed"]["x_realtime_per_core"]
     console.print("× real time per core: " + ", ".join(f"{k} {v:.1f}" for k, v in speed.items())
                   + f"; {summary['wall_s']:.0f} s in all")
+
+
+@app.command()
+def scenarios(
+    out: Annotated[Path, typer.Option(help="The scenario list to write (JSON).")],
+    per_type: Annotated[
+        int | None,
+        typer.Option(help="Scenarios per type (default: evaluation.scenarios_per_type)."),
+    ] = None,
+    params: ParamsOpt = None,
+    overrides: SetOpt = None,
+) -> None:
+    """Pick the evaluation's scenarios from the predicate tensors and write them as a fixed
+    list (commit it and set evaluation.scenario_list to evaluate exactly those)."""
+    from evaluation.scenarios import pick_scenarios, write_list
+
+    cfg = _config(params, overrides)
+    try:
+        picked = pick_scenarios(cfg, cfg.path("predicates"), cfg.path("logs"), per_type)
+    except FileNotFoundError as exc:
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2) from exc
+    note = (f"{per_type or cfg.evaluation.scenarios_per_type} per type, seed "
+            f"{cfg.evaluation.seed}, split {cfg.evaluation.split}, from {cfg.path('predicates')}")
+    path = write_list(out, cfg, picked, note)
+    counts = picked.group_by("scenario_type").len().sort("scenario_type").iter_rows()
+    console.print(f"{len(picked)} scenarios → {escape(str(path))}: "
+                  + ", ".join(f"{t} {n}" for t, n in counts))
 
 
 @app.command()

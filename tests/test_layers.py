@@ -26,7 +26,7 @@ LAYERS = [
     ["training"],
     ["export"],
     ["evaluation.metrics", "evaluation.planning", "evaluation.statistics"],
-    ["evaluation.baselines", "evaluation.runs"],
+    ["evaluation.baselines", "evaluation.runs", "evaluation.scenarios", "evaluation.records"],
     ["evaluation.scorers", "evaluation.summary"],
     ["evaluation.stage"],
     ["evaluation.report"],
