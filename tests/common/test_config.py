@@ -65,3 +65,24 @@ def test_a_missing_params_file_is_an_error(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.delenv("FLORA_PARAMS", raising=False)
     with pytest.raises(ConfigError, match=r"params\.yaml: params file not found"):
         load_config()
+
+
+def test_a_profile_layers_on_params_yaml(tmp_path: Path) -> None:
+    """A later params file overrides the keys it sets, section by section; a mapping value
+    such as etl.split replaces the base's whole; relative paths stay relative to the first
+    file's directory."""
+    profile = tmp_path / "profile.yaml"
+    profile.write_text(yaml.safe_dump({
+        "etl": {"split": {"test": 1.0}, "stride": 8},
+        "evaluation": {"proposals": {"horizon_s": 3.0}},
+        "paths": {"logs": "data/profile/logs"},
+    }))
+    base, cfg = load_config(PARAMS), load_config([PARAMS, profile])
+    assert cfg.etl.split == {"test": 1.0} and cfg.etl.stride == 8 and cfg.etl.hz == base.etl.hz
+    assert cfg.evaluation.proposals.horizon_s == 3.0
+    assert cfg.evaluation.proposals.speed_fractions == base.evaluation.proposals.speed_fractions
+    assert cfg.path("logs") == PARAMS.parent / "data/profile/logs"
+    assert cfg.path("models") == base.path("models")
+    profile.write_text(yaml.safe_dump({"training": {"lr": "fast"}}))
+    with pytest.raises(ConfigError, match=r"profile\.yaml: 1 validation error(.|\n)*training\.lr"):
+        load_config([PARAMS, profile])
