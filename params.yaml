@@ -12,6 +12,7 @@ paths:
 
 synth:
   logs: 20                     # number of logs; × scale
+  first_log: 0                 # logs first_log … first_log + logs − 1 (held-out profiles start later)
   seed: 0
   duration_s: 120.0            # recorded seconds per log (20 Hz)
   locations: [us-nv-las-vegas-strip, us-pa-pittsburgh-hazelwood]

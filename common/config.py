@@ -49,7 +49,9 @@ class SynthConfig(_Section):
     """The synthetic nuPlan-format data set (`flora synth`)."""
 
     logs: int = _f("number of logs to write (× scale)", ge=1)
-    seed: int = _f("seed of the towns' traffic and the log tokens")
+    first_log: int = _f("number of the first log: another range gives held-out logs in the "
+                        "same towns", ge=0)
+    seed: int = _f("seed of the towns, their traffic and the log tokens")
     duration_s: float = _f("recorded seconds per log (20 Hz)", gt=10.0)
     locations: list[str] = _f("towns (nuPlan map names) the logs cycle through", min_length=1)
     scale: float = _f("multiplies the number of logs (benchmark-sized data)", gt=0.0)

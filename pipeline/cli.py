@@ -94,6 +94,8 @@ def synth(
     ] = None,
     duration: Annotated[float | None, typer.Option(help="Seconds per log.")] = None,
     workers: Annotated[int | None, typer.Option(help="Worker processes.")] = None,
+    executor: ExecutorOpt = None,
+    ray_address: RayAddressOpt = None,
     params: ParamsOpt = None,
     overrides: SetOpt = None,
 ) -> None:
@@ -109,6 +111,8 @@ def synth(
             "synth.scale": scale,
             "synth.duration_s": duration,
             "synth.workers": workers,
+            "executor.backend": executor,
+            "executor.ray_address": ray_address,
         },
     )
     s = cfg.synth
@@ -121,7 +125,10 @@ def synth(
             seed=s.seed,
             duration_s=s.duration_s,
             locations=list(s.locations),
+            first_log=s.first_log,
             workers=s.workers,
+            backend=cfg.executor.backend,
+            ray_address=cfg.executor.ray_address,
         )
     except ValueError as exc:
         err_console.print(f"[red]error:[/red] {escape(str(exc))}")

@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
-import multiprocessing as mp
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -298,14 +296,21 @@ def run(
     seed: int,
     duration_s: float,
     locations: list[str],
+    first_log: int = 0,
     workers: int = 1,
     progress: bool = True,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> list[LogSummary]:
     """Write ``out_dir/maps/…`` and ``out_dir/logs/*.db``; returns one summary per log.
 
-    Logs already in ``out_dir/logs`` that this run would not write are removed, so the
-    directory always holds exactly this configuration's logs.
+    The logs are numbers ``first_log … first_log + logs − 1`` of the seed's towns: another
+    range gives other logs in the same towns (held-out logs). Logs already in ``out_dir/logs``
+    that this run would not write are removed, so the directory always holds exactly this
+    configuration's logs.
     """
+    from common.pool import map_jobs
+
     unknown = [m for m in locations if m not in LOCATIONS]
     if unknown:
         raise ValueError(
@@ -315,33 +320,21 @@ def run(
     log_dir, maps_dir = out_dir / "logs", out_dir / "maps"
     log_dir.mkdir(parents=True, exist_ok=True)
     write_maps(maps_dir, locations, seed)
-    jobs = [
-        (str(log_dir), locations[i % len(locations)], seed, seed, i, duration_s)
-        for i in range(logs)
-    ]
-    wanted = {f"{log_name(seed, i)}.db" for i in range(logs)}
+    indices = range(first_log, first_log + logs)
+    jobs = [(str(log_dir), locations[i % len(locations)], seed, seed, i, duration_s)
+            for i in indices]
+    wanted = {f"{log_name(seed, i)}.db" for i in indices}
     for stale in log_dir.glob("*.db"):
         if stale.name not in wanted:
             stale.unlink()
-    summaries: list[LogSummary] = []
-    bar = _progress(len(jobs), "synth logs", progress)
-    if workers <= 1:
-        for job in jobs:
-            summaries.append(_make_log(job))
-            bar.update(1)
-    else:
-        ctx = mp.get_context("spawn")  # never fork after polars/threads ran in the parent
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = [pool.submit(_make_log, job) for job in jobs]
-            for fut in as_completed(futures):
-                summaries.append(fut.result())
-                bar.update(1)
-    bar.close()
+    summaries: list[LogSummary] = map_jobs(_make_log, jobs, workers, "synth logs", progress,
+                                           backend=backend, ray_address=ray_address)
     summaries.sort(key=lambda s: s.name)
     manifest = {
         "generator": "flora synth",
         "seed": seed,
         "logs": logs,
+        "first_log": first_log,
         "duration_s": duration_s,
         "locations": locations,
         "tags": dict(sorted(sum((Counter(s.tags) for s in summaries), Counter()).items())),
@@ -350,9 +343,4 @@ def run(
     write_json(out_dir / "synth_manifest.json", manifest)
     return summaries
 
-
-def _progress(total: int, desc: str, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit="log", disable=not enabled)
 
