@@ -1,11 +1,14 @@
 """`flora report`: the evaluation as one HTML page and one Markdown file (docs/method.md §6).
 
-Sections: Table II (per type: rule complexity, CLS-NR and CLS-R of every scorer, the logged
-expert), the ablations (proposal count, re-planning rate, proposer), the learned θ (the
-catalogue's initial value and range next to ours: the paper's Table I values are not part of
-this project's inputs), training curves, and bird's-eye plots of one evaluated scenario per
-type at its first re-plan: every candidate, the one the SLN picks, and the rules the others
-violate. The same tables feed both files.
+Sections: Table II (per type: rule complexity, CLS-NR and CLS-R of every scorer and the logged
+expert, each a mean with its bootstrap interval), the paired differences against ER and NC with
+their verdicts, the share of scenarios each scorer is strictly best on, where the scores
+differ, the ablations per scorer (proposal count, re-planning rate, proposer; tables and plots),
+simulation speed, the learned θ (the catalogue's initial value and range next to ours: the
+paper's Table I values are not part of this project's inputs), training curves, and bird's-eye
+plots of one evaluated scenario per type at its first re-plan: every candidate, the one the SLN
+picks, and the rules the others violate. The same tables feed both files; they come from
+reports/eval_summary.json (evaluation.summary) and reports/eval_scenarios.json.
 """
 
 from __future__ import annotations
@@ -24,6 +27,21 @@ from common.config import FloraConfig
 logger = logging.getLogger(__name__)
 
 SCORER_LABELS = {"sln": "SLN", "crisp": "SLN crisp", "er": "ER", "nc": "NC", "expert": "expert"}
+PAIR_LABELS = {"sln-er": "SLN − ER", "crisp-er": "crisp − ER", "nc-er": "NC − ER",
+               "sln-nc": "SLN − NC"}
+MODE_LABELS = {"cls_nr": "CLS-NR", "cls_r": "CLS-R"}
+
+
+def _iv(e: dict | None, signed: bool = False) -> str:
+    """A mean and its interval, ``0.817 [0.704, 0.892]``; the mean alone where there is no
+    interval (one scenario), "–" where there is no mean."""
+    if not e or e.get("mean") is None:
+        return "–"
+    f = "+.3f" if signed else ".3f"
+    text = f"{e['mean']:{f}}".replace("-", "−")
+    if e.get("low") is None or e.get("high") is None:
+        return text
+    return text + f" [{e['low']:{f}}, {e['high']:{f}}]".replace("-", "−")
 
 
 def _fmt(v: object, digits: int = 3) -> str:
@@ -93,14 +111,16 @@ def run(cfg: FloraConfig) -> list[Path]:
     reports = cfg.path("reports")
     figures = reports / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    summary = _read_json(cfg.path("metrics") / "eval.json")
+    summary = _read_json(reports / "eval_summary.json")
     if summary is None:
-        raise FileNotFoundError(f"{cfg.path('metrics') / 'eval.json'}: run `flora evaluate` first")
+        raise FileNotFoundError(f"{reports / 'eval_summary.json'}: run `flora evaluate` first")
     records = _read_json(reports / "eval_scenarios.json") or []
     doc = _Doc("FLoRA-pipeline: learned scoring rules vs expert rules and a neural critic")
     _table_ii(doc, cfg, summary)
+    _differences(doc, summary)
+    _strictly_best(doc, summary)
     _breakdown(doc, records)
-    _ablations(doc, summary)
+    _ablations(doc, summary, reports, figures)
     _speed(doc, summary)
     _thetas(doc, cfg)
     _curves(doc, cfg, reports)
@@ -129,24 +149,29 @@ def _table_ii(doc: _Doc, cfg: FloraConfig, summary: dict) -> None:
                        [c.get("conditions"), c.get("actions"), c.get("rules")])
                     + [c.get("trivial"), c.get("contradiction"), c.get("bottom_members"),
                        c.get("member_rules_median")]
-                    + [e[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
-                    + [e["expert"]])
-    rows.append(["all", sum(e["scenarios"] for e in summary["per_type"].values())]
-                + [None] * 7 + [h[m].get(s) for m in ("cls_nr", "cls_r") for s in scorers]
-                + [h["expert"]])
+                    + [_iv(e[m].get(s)) for m in ("cls_nr", "cls_r") for s in scorers]
+                    + [_iv(e["expert"])])
+    rows.append(["all", summary["scenarios"]]
+                + [None] * 7 + [_iv(h[m].get(s)) for m in ("cls_nr", "cls_r") for s in scorers]
+                + [_iv(h["expert"])])
     doc.table(header, rows)
-    best = {m: max(((v, s) for s, v in h[m].items() if v is not None), default=(None, None))
-            for m in ("cls_nr", "cls_r")}
-    sln, er = h["cls_nr"].get("sln"), h["cls_nr"].get("er")
-    verdict = ("SLN beats ER" if sln is not None and er is not None and sln > er else
-               "SLN does not beat ER" if sln is not None and er is not None else
+    means = {m: {s: e["mean"] for s, e in h[m].items()} for m in ("cls_nr", "cls_r")}
+    best = {m: max(((v, s) for s, v in means[m].items() if v is not None),
+                   default=(None, None)) for m in ("cls_nr", "cls_r")}
+    d = summary.get("differences", {}).get("cls_nr", {}).get("all", {}).get("sln-er")
+    verdict = (f"SLN − ER on CLS-NR: {_iv(d, signed=True)}, {d['verdict']}" if d else
                "SLN vs ER: not both evaluated")
+    iv = summary.get("intervals", {})
     doc.para(
-        f"{verdict} on CLS-NR here ({_fmt(sln)} vs {_fmt(er)}). Best CLS-NR: "
+        f"{verdict}. Best CLS-NR mean: "
         f"{SCORER_LABELS.get(best['cls_nr'][1], '–')} {_fmt(best['cls_nr'][0])}; best CLS-R: "
         f"{SCORER_LABELS.get(best['cls_r'][1], '–')} {_fmt(best['cls_r'][0])}. Scores are "
         "nuPlan's closed-loop score (multipliers × weighted mean), averaged over the test "
-        f"scenarios of each type ({cfg.evaluation.scenario_s:g} s each). '#rules' is empty "
+        f"scenarios of each type ({cfg.evaluation.scenario_s:g} s each), with their "
+        f"{_fmt(iv.get('level', 0.95) * 100, 0)} % intervals in brackets "
+        f"({iv.get('method', 'bootstrap')}, {iv.get('resamples')} resamples; none where a type "
+        "has one scenario). "
+        "'#rules' is empty "
         "where the ensemble's CNF was capped or the ensemble is trivial (⊤) or contradictory "
         "(⊥: members force some atom, read with the same θ, to opposite values, listed in "
         "rules.json under member_conflicts, or members are ⊥ themselves; the crisp scorer then "
@@ -218,15 +243,148 @@ def _breakdown(doc: _Doc, records: list[dict]) -> None:
     doc.para(text)
 
 
-def _ablations(doc: _Doc, summary: dict) -> None:
+def _scorer_order(names) -> list[str]:
+    return sorted(names, key=lambda s: list(SCORER_LABELS).index(s) if s in SCORER_LABELS else 99)
+
+
+def _differences(doc: _Doc, summary: dict) -> None:
+    """The paired differences (SLN − ER, crisp − ER, NC − ER, SLN − NC) per mode and type."""
+    diffs = summary.get("differences") or {}
+    pairs = [p for p in PAIR_LABELS
+             if any(p in by_group.get("all", {}) for by_group in diffs.values())]
+    if not pairs:
+        return
+    doc.heading("Paired differences against ER and NC")
+    rows = []
+    for mode, by_group in diffs.items():
+        for group, by_pair in by_group.items():
+            n = max((d["n"] for d in by_pair.values()), default=0)
+            rows.append([MODE_LABELS.get(mode, mode), group, n]
+                        + [f"{_iv(by_pair[p], signed=True)} {by_pair[p]['verdict']}"
+                           if p in by_pair else "–" for p in pairs])
+    doc.table(["mode", "type", "scenarios", *(PAIR_LABELS[p] for p in pairs)], rows)
+    doc.para("Each cell: the mean over the scenarios both scorers ran of the difference of "
+             "their closed-loop scores, its interval (the scenarios resampled, the same ones "
+             "on both sides), and the verdict: 'better' where the whole interval lies above 0, "
+             "'worse' where it lies below, else 'cannot tell' (always so for one scenario). "
+             "The percentile bootstrap runs short on few scenarios: at 2 its interval is the "
+             "range of the two differences, which holds the true mean about half the time, so "
+             "a type's verdict needs about 10 scenarios or more to be read as one.")
+
+
+def _strictly_best(doc: _Doc, summary: dict) -> None:
+    best = summary.get("strictly_best") or {}
+    if not best:
+        return
+    doc.heading("Share of scenarios where each scorer is strictly best")
+    scorers = _scorer_order({s for by_group in best.values() for b in by_group.values()
+                             for s in b["shares"]})
+    rows = [[MODE_LABELS.get(mode, mode), group, b["n"]]
+            + [_iv(b["shares"].get(s)) for s in scorers] + [_iv(b["tie"])]
+            for mode, by_group in best.items() for group, b in by_group.items()]
+    doc.table(["mode", "type", "scenarios", *(SCORER_LABELS.get(s, s) for s in scorers),
+               "tie"], rows)
+    doc.para("A scorer is strictly best on a scenario where its score is higher than every "
+             "other scorer's; where the highest score is shared (often: two scorers that drive "
+             "the same trajectory score the same), nobody is, and the scenario counts as a "
+             "tie. Over the scenarios every scorer ran; the shares and the ties add up to 1.")
+
+
+ABLATION_AXES = (("num_proposals", "proposals per re-plan"),
+                 ("replan_hz", "re-planning rate (Hz)"), ("proposer", "proposer"))
+
+
+def _ablations(doc: _Doc, summary: dict, reports: Path, figures: Path) -> None:
     a = summary.get("ablations", {})
-    doc.heading("Ablations (SLN scorer, non-reactive)")
-    doc.para(f"On {a.get('scenarios', 0)} test scenarios (the first of each type).")
-    for axis, label in (("num_proposals", "proposals per re-plan"),
-                        ("replan_hz", "re-planning rate (Hz)"), ("proposer", "proposer")):
-        if axis in a:
-            doc.table([label, "CLS-NR"], [[k, v] for k, v in sorted(a[axis].items(),
-                                                                     key=lambda kv: _order(kv[0]))])
+    scorers = _scorer_order(a.get("scorers", []))
+    doc.heading("Ablations (non-reactive)")
+    per_type = a.get("scenarios_per_type") or {}
+    fewest = min(per_type.values(), default=0)
+    doc.para(f"{', '.join(SCORER_LABELS.get(s, s) for s in scorers) or 'No scorer'} on "
+             f"{a.get('scenarios', 0)} test scenarios ({fewest}–{max(per_type.values(), default=0)}"
+             " per type), each value with its interval and its paired difference against the "
+             "default configuration on the same scenarios."
+             + (" Fewer than 10 scenarios of some type: read the intervals as rough."
+                if per_type and fewest < 10 else ""))
+    vs = a.get("vs_default", {})
+    for axis, label in ABLATION_AXES:
+        if axis not in a:
+            continue
+        by_scorer = a[axis]
+        values = sorted({v for s in scorers for v in by_scorer.get(s, {})}, key=_order)
+        header = [label]
+        for s in scorers:
+            header += [SCORER_LABELS.get(s, s), f"{SCORER_LABELS.get(s, s)} − default"]
+        rows = []
+        for v in values:
+            row: list[object] = [v]
+            for s in scorers:
+                d = vs.get(axis, {}).get(s, {}).get(v)
+                row += [_iv(by_scorer.get(s, {}).get(v)),
+                        f"{_iv(d, signed=True)} {d['verdict']}" if d else "–"]
+            rows.append(row)
+        doc.table(header, rows)
+    for path, caption in _ablation_plots(a, scorers, figures):
+        doc.image(path, reports, caption)
+
+
+def _ablation_plots(a: dict, scorers: list[str], figures: Path) -> list[tuple[Path, str]]:
+    """Score against #proposals and against the re-planning rate (one line per scorer, its
+    interval as a band), and the proposers as grouped bars with the intervals as error bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = []
+    for axis, label in ABLATION_AXES[:2]:
+        if not a.get(axis):
+            continue
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for s in scorers:
+            pts = sorted(((float(v), e) for v, e in a[axis].get(s, {}).items()
+                          if e.get("mean") is not None), key=lambda p: p[0])
+            if not pts:
+                continue
+            xs = [x for x, _ in pts]
+            line, = ax.plot(xs, [e["mean"] for _, e in pts], marker="o",
+                            label=SCORER_LABELS.get(s, s))
+            band = [(x, e) for x, e in pts if e.get("low") is not None]
+            if band:
+                ax.fill_between([x for x, _ in band], [e["low"] for _, e in band],
+                                [e["high"] for _, e in band], color=line.get_color(), alpha=0.2)
+        ax.set_xlabel(label)
+        ax.set_ylabel("CLS-NR")
+        ax.set_xticks(sorted({float(v) for s in scorers for v in a[axis].get(s, {})}))
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        path = figures / f"ablation_{axis}.png"
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        out.append((path, f"CLS-NR against the {label}: mean over the ablation scenarios, "
+                          "its interval shaded"))
+    if a.get("proposer"):
+        values = sorted({v for s in scorers for v in a["proposer"].get(s, {})}, key=_order)
+        fig, ax = plt.subplots(figsize=(6, 4))
+        width = 0.8 / max(len(scorers), 1)
+        for j, s in enumerate(scorers):
+            es = [a["proposer"].get(s, {}).get(v) or {} for v in values]
+            xs = [i + (j - (len(scorers) - 1) / 2) * width for i in range(len(values))]
+            means = [e.get("mean") if e.get("mean") is not None else np.nan for e in es]
+            err = [[e["mean"] - e["low"] if e.get("low") is not None else 0.0 for e in es],
+                   [e["high"] - e["mean"] if e.get("high") is not None else 0.0 for e in es]]
+            ax.bar(xs, means, width, yerr=err, capsize=3, label=SCORER_LABELS.get(s, s))
+        ax.set_xticks(range(len(values)), values)
+        ax.set_xlabel("proposer")
+        ax.set_ylabel("CLS-NR")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, axis="y")
+        path = figures / "ablation_proposer.png"
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        out.append((path, "CLS-NR per proposer: mean over the ablation scenarios, its interval "
+                          "as error bars"))
+    return out
 
 
 def _order(key: str) -> tuple[int, float | str]:

@@ -164,7 +164,6 @@ def run_scenario(job: tuple) -> list[dict]:
 
 def run(cfg: FloraConfig, *, progress: bool = True) -> dict:
     """The stage: pick scenarios, simulate (spawn pool), write metrics/eval.json."""
-    from common.atomic import write_json
     from common.pool import map_jobs
 
     e = cfg.evaluation
@@ -180,10 +179,6 @@ def run(cfg: FloraConfig, *, progress: bool = True) -> dict:
     records = [r for rs in map_jobs(run_scenario, jobs, e.workers, "evaluate scenarios",
                                     progress, unit="scenario") for r in rs]
     records.sort(key=lambda r: (r["scenario_id"], r["scorer"], r["mode"], r["variant"]))
-    from evaluation.summary import summarise
+    from evaluation.summary import run_info, write_outputs
 
-    summary = summarise(cfg, records)
-    summary["wall_s"] = time.perf_counter() - started
-    write_json(cfg.path("metrics") / "eval.json", summary)
-    write_json(cfg.path("reports") / "eval_scenarios.json", records)
-    return summary
+    return write_outputs(cfg, records, run_info(time.perf_counter() - started))

@@ -399,16 +399,16 @@ def evaluate(
         table.add_column(f"{s} NR", justify="right")
         table.add_column(f"{s} R", justify="right")
     table.add_column("expert", justify="right")
-    fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+    fmt = lambda e: "–" if e["mean"] is None else f"{e['mean']:.3f}"  # noqa: E731
     for typ, e in summary["per_type"].items():
-        table.add_row(typ, *[fmt(e[m].get(s)) for s in scorers for m in ("cls_nr", "cls_r")],
+        table.add_row(typ, *[fmt(e[m][s]) for s in scorers for m in ("cls_nr", "cls_r")],
                       fmt(e["expert"]))
-    table.add_row("[bold]all[/bold]", *[fmt(h[m].get(s)) for s in scorers
+    table.add_row("[bold]all[/bold]", *[fmt(h[m][s]) for s in scorers
                                         for m in ("cls_nr", "cls_r")], fmt(h["expert"]))
     console.print(table)
     speed = summary["speed"]["x_realtime_per_core"]
     console.print("× real time per core: " + ", ".join(f"{k} {v:.1f}" for k, v in speed.items())
-                  + f"; {summary['wall_s']:.0f} s in all")
+                  + f"; {summary['run']['wall_s']:.0f} s in all")
 
 
 @app.command()

@@ -27,9 +27,14 @@ def test_evaluate_then_report(synth_dir: Path, etl_small: Path, tmp_path: Path) 
         "evaluation.ablation_scenarios_per_type": 0,
         "evaluation.workers": 1,
     })
-    summary = stage.run(cfg, progress=False)
-    saved = json.loads((tmp_path / "metrics" / "eval.json").read_text())
-    assert saved["headline"] == summary["headline"]
+    summary = stage.run(cfg, progress=False)  # the full summary, as in eval_summary.json
+    saved = json.loads((tmp_path / "reports" / "eval_summary.json").read_text())
+    assert saved == json.loads(json.dumps(summary))
+    metrics = json.loads((tmp_path / "metrics" / "eval.json").read_text())
+    assert set(metrics) == {"scenarios", "headline", "differences", "per_type", "run"}
+    assert metrics["run"] == summary["run"] and summary["run"]["wall_s"] > 0
+    assert metrics["headline"]["cls_nr"]["er"] == {
+        k: summary["headline"]["cls_nr"]["er"][k] for k in ("mean", "low", "high")}
     records = json.loads((tmp_path / "reports" / "eval_scenarios.json").read_text())
     scenarios = {r["scenario_id"] for r in records}
     assert len(scenarios) == sum(e["scenarios"] for e in summary["per_type"].values()) >= 3
@@ -40,11 +45,14 @@ def test_evaluate_then_report(synth_dir: Path, etl_small: Path, tmp_path: Path) 
     experts = [r["score"] for r in records if r["scorer"] == "expert"]
     assert min(experts) > 0.5  # the expert driver scores well on its own log
     for mode in ("cls_nr", "cls_r"):
-        assert 0.0 <= summary["headline"][mode]["er"] <= 1.0
+        er = summary["headline"][mode]["er"]
+        assert er["n"] == len(scenarios) and 0.0 <= er["low"] <= er["mean"] <= er["high"] <= 1.0
     assert summary["speed"]["x_realtime_per_core"]["er"] > 0
     paths = report.run(cfg)
     md = (tmp_path / "reports" / "report.md").read_text()
     assert "Table II" in md and "| all |" in md
+    er = summary["headline"]["cls_nr"]["er"]  # a score with its interval
+    assert f"{er['mean']:.3f} [{er['low']:.3f}, {er['high']:.3f}]".replace("-", "−") in md
     # the score's parts per scorer and mode: ER in both modes and the logged expert
     part = md[md.index("## Where the scores differ"):]
     assert "| ER | CLS-NR |" in part and "| ER | CLS-R |" in part and "| expert | log |" in part
