@@ -3,8 +3,11 @@
     metrics    (package) nuPlan's closed-loop score as pure functions of arrays
     planning   (package) proposals and the closed-loop simulator
     baselines  (package) ER (PDM-Closed's scorer) and NC (the neural critic)
+    statistics bootstrap intervals over scenarios, paired differences, strictly-best shares
+    runs       the simulator's configuration from params and the ablation variants
     scorers    the candidate scorers compared: SLN, crisp, ER, NC
-    stage      `flora evaluate`: scenarios × scorers × modes, ablations → metrics/eval.json
+    summary    the tables from the per-run records; metrics/eval.json, reports/eval_summary.json
+    stage      `flora evaluate`: scenarios × scorers × modes, ablations → the summary's files
     report     `flora report`: reports/report.html and report.md
 
 A docstring-only package face: import the modules themselves.
