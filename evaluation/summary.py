@@ -46,11 +46,11 @@ def run_info(wall_s: float) -> dict:
 def write_outputs(cfg: FloraConfig, records: list[dict], info: dict) -> dict:
     """Write metrics/eval.json, reports/eval_summary.json and reports/eval_scenarios.json
     (each atomically; ``info``, the stage's `run_info`, in the first two); returns the full
-    summary."""
+    summary. The records go first: should a table fail, the simulations are not lost."""
     from common.atomic import write_json
 
-    summary = {**summarise(cfg, records), "run": info}
     write_json(cfg.path("reports") / "eval_scenarios.json", records)
+    summary = {**summarise(cfg, records), "run": info}
     write_json(cfg.path("reports") / "eval_summary.json", summary)
     write_json(cfg.path("metrics") / "eval.json", {**metrics_of(summary), "run": info})
     return summary
