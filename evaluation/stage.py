@@ -141,12 +141,10 @@ def run(cfg: FloraConfig, *, progress: bool = True) -> dict:
     completes (a restarted run skips the stored ones), then the summary and its files."""
     import datetime
     import os
-    import platform
 
-    from common.atomic import write_json
     from common.pool import iter_jobs
     from evaluation.records import RecordStore, fingerprint
-    from evaluation.summary import summarise
+    from evaluation.summary import run_info, write_outputs
 
     e = cfg.evaluation
     started_at = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
@@ -175,16 +173,11 @@ def run(cfg: FloraConfig, *, progress: bool = True) -> dict:
         store.drop_others()
     records = [r for sid in ids if sid in done for r in done[sid]]
     records.sort(key=lambda r: (r["scenario_id"], r["scorer"], r["mode"], r["variant"]))
-    summary = summarise(cfg, records)
-    summary["wall_s"] = time.perf_counter() - started
-    summary["run"] = {"started": started_at, "host": platform.node(),
-                      "cpu": _cpu_model(), "cores": os.cpu_count(),
-                      "backend": cfg.executor.backend, "workers": e.workers,
-                      "scenarios": len(ids), "resumed": len(ids) - len(rows),
-                      "skipped": dict(sorted(failed.items()))}
-    write_json(cfg.path("metrics") / "eval.json", summary)
-    write_json(cfg.path("reports") / "eval_scenarios.json", records)
-    return summary
+    info = {**run_info(time.perf_counter() - started), "started": started_at,
+            "cpu": _cpu_model(), "cores": os.cpu_count(), "backend": cfg.executor.backend,
+            "workers": e.workers, "scenarios": len(ids), "resumed": len(ids) - len(rows),
+            "skipped": dict(sorted(failed.items()))}
+    return write_outputs(cfg, records, info)
 
 
 def _cpu_model() -> str:

@@ -73,8 +73,9 @@ def test_a_killed_run_resumes_where_it_stopped(synth_dir, etl_small, uninterrupt
     assert len(resumed) == total - 2  # the two finished scenarios are not run again
     assert summary["run"]["resumed"] == 2
     assert _records(tmp_path) == _records(uninterrupted)
-    whole = json.loads((uninterrupted / "metrics" / "eval.json").read_text())
-    assert summary["headline"] == whole["headline"] and summary["per_type"] == whole["per_type"]
+    whole = json.loads((uninterrupted / "reports" / "eval_summary.json").read_text())
+    for key in ("headline", "per_type", "differences", "strictly_best"):
+        assert summary[key] == whole[key], key
 
 
 def test_a_scenario_whose_log_is_broken_is_reported_and_skipped(synth_dir, etl_small,
