@@ -7,6 +7,7 @@ stages:
       - common/atomic.py
       - common/fpmath.py
       - common/fpnumpy.py
+      - common/pool.py
       - etl/nuplan/db_writer.py
       - etl/nuplan/map_writer.py
       - etl/nuplan/schema.py
@@ -126,6 +127,7 @@ stages:
       deps:
         - data/predicates
         - data/negatives
+        - common/atomic.py
         - features/catalogue.py
         - features/predicates/__init__.py
         - features/predicates/layer.py
@@ -143,6 +145,8 @@ stages:
         - models/${item}/ensemble.pt
         - models/${item}/curves.png:
             cache: false
+        - models/${item}/train_report.json:
+            cache: false
       metrics:
         - metrics/train/${item}.json:
             cache: false
@@ -153,6 +157,7 @@ stages:
       deps:
         - models/${item}/ensemble.pt
         - data/predicates
+        - common/atomic.py
         - export/graph.py
         - export/onnx.py
         - export/rules/__init__.py
@@ -183,6 +188,8 @@ stages:
         - models/${item}/scorer.onnx
         - models/${item}/predicates.onnx
         - models/${item}/rules.json
+        - models/${item}/export_report.json:
+            cache: false
       metrics:
         - metrics/export/${item}.json:
             cache: false
@@ -205,6 +212,8 @@ stages:
         - critic
       outs:
         - models/${item}/critic.onnx
+        - models/${item}/critic_report.json:
+            cache: false
       metrics:
         - metrics/critic/${item}.json:
             cache: false
@@ -249,6 +258,7 @@ stages:
       - evaluation/scenarios.py
       - evaluation/scorers.py
       - evaluation/stage.py
+      - evaluation/statistics.py
       - evaluation/summary.py
       - export/crisp.py
       - export/graph.py
@@ -295,17 +305,16 @@ stages:
       - etl
     outs:
       - reports/eval_scenarios.json
+      - reports/eval_summary.json
     metrics:
       - metrics/eval.json:
           cache: false
   report:
     cmd: python -m pipeline report
     deps:
-      - metrics/eval.json
+      - reports/eval_summary.json
       - reports/eval_scenarios.json
       - models
-      - metrics/train
-      - metrics/critic
       - common/atomic.py
       - common/fingerprint.py
       - common/fpmath.py
@@ -341,6 +350,7 @@ stages:
       - evaluation/scenarios.py
       - evaluation/scorers.py
       - evaluation/stage.py
+      - evaluation/statistics.py
       - evaluation/summary.py
       - export/crisp.py
       - export/graph.py

@@ -431,8 +431,8 @@ def _curves(doc: _Doc, cfg: FloraConfig, reports: Path) -> None:
     doc.heading("Training curves")
     rows = []
     for typ in cfg.scenarios.types:
-        m = _read_json(cfg.path("metrics") / "train" / f"{typ}.json") or {}
-        c = _read_json(cfg.path("metrics") / "critic" / f"{typ}.json") or {}
+        m = _read_json(cfg.path("models") / typ / "train_report.json") or {}
+        c = _read_json(cfg.path("models") / typ / "critic_report.json") or {}
         rows.append([typ, m.get("epochs"), m.get("val_score"), m.get("auroc"),
                      m.get("trivial_fraction"), c.get("val_auroc")])
     doc.table(["type", "SLN epochs", "SLN val score", "SLN val AUROC", "trivial members",

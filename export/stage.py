@@ -10,16 +10,19 @@ requirements), register it as ``flora-<type>`` with the alias ``champion``, and 
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from pathlib import Path
 
 import numpy as np
 
+from common.atomic import write_json
 from common.config import FloraConfig
 
 logger = logging.getLogger(__name__)
+
+# metrics/export/<type>.json (what `dvc metrics show` compares); the rest: export_report.json
+KEY_METRICS = ("rules", "fidelity_sign_agreement", "onnx_max_abs_diff")
 
 ALIAS = "champion"  # MLflow reserves "latest"
 
@@ -152,8 +155,8 @@ def run(
     fid = doc["ensemble"].get("fidelity") or {}
     if fid:
         metrics["fidelity_sign_agreement"] = fid.get("sign_agreement")
-    metrics_dir.mkdir(parents=True, exist_ok=True)
-    tmp = metrics_dir / f".{scenario_type}.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-    tmp.replace(metrics_dir / f"{scenario_type}.json")
+    # the full record beside the model; DVC's metrics keep the figures compared across runs
+    write_json(model_dir / "export_report.json", metrics)
+    write_json(metrics_dir / f"{scenario_type}.json",
+               {k: metrics.get(k) for k in KEY_METRICS})
     return metrics

@@ -462,8 +462,11 @@ def scenarios(
     except FileNotFoundError as exc:
         err_console.print(f"[red]error:[/red] {escape(str(exc))}")
         raise typer.Exit(2) from exc
+    source = cfg.path("predicates")
+    if source.is_relative_to(cfg.root):  # no path of this machine in a committed file
+        source = source.relative_to(cfg.root)
     note = (f"{per_type or cfg.evaluation.scenarios_per_type} per type, seed "
-            f"{cfg.evaluation.seed}, split {cfg.evaluation.split}, from {cfg.path('predicates')}")
+            f"{cfg.evaluation.seed}, split {cfg.evaluation.split}, from {source.as_posix()}")
     path = write_list(out, cfg, picked, note)
     counts = picked.group_by("scenario_type").len().sort("scenario_type").iter_rows()
     console.print(f"{len(picked)} scenarios → {escape(str(path))}: "

@@ -11,7 +11,7 @@ import pytest
 import yaml
 from code_graph import ROOT, code_of
 
-# what each stage's command runs (`python -m pipeline <stage>` → pipeline/cli.py → this module)
+# what each `flora` command runs (`python -m pipeline <command>` → pipeline/cli.py → this module)
 ENTRY = {
     "synth": "etl.synth.stage",
     "etl": "features.etl",
@@ -38,20 +38,37 @@ def _declared(stage: dict) -> set[str]:
     return {d if isinstance(d, str) else next(iter(d)) for d in body["deps"]}
 
 
+# every pipeline: the default one and the profiles' (profiles/<name>/dvc.yaml, run at the root)
+PIPELINES = [ROOT / "dvc.yaml", *sorted(ROOT.glob("profiles/*/dvc.yaml"))]
 STAGES = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+ALL_STAGES = {
+    f"{path.relative_to(ROOT)}:{name}": stage
+    for path in PIPELINES for name, stage in yaml.safe_load(path.read_text())["stages"].items()
+}
 
 
-def test_every_stage_has_an_entry_module() -> None:
+def command_of(stage: dict) -> str:
+    """The `flora` command a stage runs (``python -m pipeline <command> …``)."""
+    cmd = stage.get("do", stage)["cmd"].split()
+    assert cmd[:3] == ["python", "-m", "pipeline"], f"stage runs {cmd}: expected the CLI"
+    return cmd[3]
+
+
+def test_every_stage_runs_a_known_command() -> None:
     assert set(STAGES) == set(ENTRY)
+    for name, stage in ALL_STAGES.items():
+        assert command_of(stage) in ENTRY, name
+        if not name.startswith("dvc.yaml:"):  # a profile's stages run at the repository root
+            assert stage.get("wdir") == "../..", name
 
 
-@pytest.mark.parametrize("stage", sorted(ENTRY))
+@pytest.mark.parametrize("stage", sorted(ALL_STAGES))
 def test_stage_deps_are_exactly_the_code_it_imports(stage: str) -> None:
-    declared = {d for d in _declared(STAGES[stage]) if d.endswith(".py")}
-    code = code_deps(ENTRY[stage])
+    declared = {d for d in _declared(ALL_STAGES[stage]) if d.endswith(".py")}
+    code = code_deps(ENTRY[command_of(ALL_STAGES[stage])])
     missing, stale = sorted(code - declared), sorted(declared - code)
-    assert not missing, f"dvc.yaml stage {stage!r} misses deps {missing}"
-    assert not stale, f"dvc.yaml stage {stage!r} lists stale deps {stale}"
+    assert not missing, f"{stage} misses deps {missing}"
+    assert not stale, f"{stage} lists stale deps {stale}"
 
 
 def test_the_critic_does_not_depend_on_the_sln_code() -> None:
@@ -86,20 +103,22 @@ def test_the_etl_resume_markers_are_not_part_of_the_outputs() -> None:
 
     ignored = {ln.strip() for ln in (ROOT / ".dvcignore").read_text().splitlines()
                if ln.strip() and not ln.startswith("#")}
-    for stage in ("etl", "negatives"):
-        for out in STAGES[stage]["outs"]:
-            assert f"{out}/{MARKERS}" in ignored, f".dvcignore misses {out}/{MARKERS}"
+    for name, stage in ALL_STAGES.items():
+        if command_of(stage) in ("etl", "negatives"):
+            for out in stage["outs"]:
+                assert f"{out}/{MARKERS}" in ignored, f"{name}: .dvcignore misses {out}/{MARKERS}"
 
 
-def write_code_deps(path: Path = ROOT / "dvc.yaml") -> None:
-    """Rewrite each stage's ``.py`` deps in dvc.yaml to what `code_deps` finds (the data
+def write_code_deps(path: Path) -> None:
+    """Rewrite each stage's ``.py`` deps in one dvc.yaml to what `code_deps` finds (the data
     deps, their order and every other line stay): ``python tests/test_dvc.py``."""
     import re
 
+    stages = yaml.safe_load(path.read_text())["stages"]
     out, stage, indent, listed = [], None, None, False
     for line in path.read_text().splitlines(keepends=True):
         if m := re.match(r"^  (\w+):\s*$", line):
-            stage = m.group(1) if m.group(1) in ENTRY else stage
+            stage = m.group(1) if m.group(1) in stages else stage
         if m := re.match(r"^(\s+)deps:\s*$", line):
             indent, listed = m.group(1) + "  ", False
             out.append(line)
@@ -107,7 +126,8 @@ def write_code_deps(path: Path = ROOT / "dvc.yaml") -> None:
         if indent and (m := re.match(rf"^{indent}- (\S+)\s*$", line)):
             if m.group(1).endswith(".py"):
                 if not listed:
-                    out.extend(f"{indent}- {p}\n" for p in sorted(code_deps(ENTRY[stage])))
+                    entry = ENTRY[command_of(stages[stage])]
+                    out.extend(f"{indent}- {p}\n" for p in sorted(code_deps(entry)))
                     listed = True
                 continue
         elif indent and not line.startswith(indent):
@@ -117,4 +137,5 @@ def write_code_deps(path: Path = ROOT / "dvc.yaml") -> None:
 
 
 if __name__ == "__main__":
-    write_code_deps()
+    for pipeline in PIPELINES:
+        write_code_deps(pipeline)

@@ -15,7 +15,6 @@ MLflow run id, so DVC metrics and MLflow runs can be joined).
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import time
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from common.atomic import write_json
 from common.config import FloraConfig
 from features.catalogue import SIGNAL_NAMES
 from features.predicates import predicate_names
@@ -35,6 +35,9 @@ from training.checkpoint import save_checkpoint
 from training.sln import ScoringLogicNetwork
 
 logger = logging.getLogger(__name__)
+
+# metrics/train/<type>.json (what `dvc metrics show` compares); the rest: train_report.json
+KEY_METRICS = ("epochs", "val_score", "auroc", "trivial_fraction", "fidelity")
 
 def select_device(preference: str) -> torch.device:
     if preference == "cuda" and not torch.cuda.is_available():
@@ -394,10 +397,9 @@ def run(
             "train_seconds": time.perf_counter() - t0,
             "windows_per_s": float(np.median([h["windows_per_s"] for h in history])),
         }
-        metrics_dir.mkdir(parents=True, exist_ok=True)
-        tmp = metrics_dir / f".{scenario_type}.json.tmp"
-        tmp.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-        tmp.replace(metrics_dir / f"{scenario_type}.json")
+        # the full record beside the model; DVC's metrics keep the figures compared across runs
+        write_json(models_dir / scenario_type / "train_report.json", metrics)
+        write_json(metrics_dir / f"{scenario_type}.json", {k: metrics[k] for k in KEY_METRICS})
         if mlflow:
             plot = models_dir / scenario_type / "curves.png"
             _curves_png(history, plot, f"{scenario_type}: α={t.alpha:g} β={t.beta:g}")

@@ -51,6 +51,9 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
+# metrics/critic/<type>.json (what `dvc metrics show` compares); the rest: critic_report.json
+KEY_METRICS = ("val_auroc", "val_loss")
+
 CLIP = 10.0  # normalised inputs are clipped to ±CLIP (robust to far out-of-range values)
 MIN_STD = 1e-6  # a constant channel is divided by 1 instead
 PARITY_CHECK_WINDOWS = 128  # real windows per class in the parity check
@@ -422,7 +425,9 @@ def run(
         "seconds": time.perf_counter() - t_start,
         "config": cfg.critic.model_dump(),
     }
-    write_json(metrics_path, metrics)
+    # the full record beside the model; DVC's metrics keep the figures compared across runs
+    write_json(model_path.with_name("critic_report.json"), metrics)
+    write_json(metrics_path, {k: metrics[k] for k in KEY_METRICS})
     logger.info(
         "critic %s: %d epochs, val loss %.4f, val AUROC %.3f, parity %.1e, %.1f s",
         scenario_type,

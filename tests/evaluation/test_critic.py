@@ -108,9 +108,12 @@ def test_stage_learns_to_separate_and_writes_outputs(stage: dict, cfg: FloraConf
     assert (stage["val_positives"], stage["val_negatives"]) == (16, 32)
     assert 1 <= stage["epochs"] <= cfg.critic.max_epochs
     written = json.loads((cfg.path("metrics") / "critic" / f"{TYPE}.json").read_text())
-    assert written["val_auroc"] == pytest.approx(stage["val_auroc"])
+    assert written == {k: stage[k] for k in critic_training.KEY_METRICS}  # what DVC compares
     model_dir = cfg.path("models") / TYPE
-    assert sorted(p.name for p in model_dir.iterdir()) == ["critic.onnx"]  # no temp files left
+    assert json.loads((model_dir / "critic_report.json").read_text()) == json.loads(
+        json.dumps(stage))  # the full record beside the model
+    # no temp files left
+    assert sorted(p.name for p in model_dir.iterdir()) == ["critic.onnx", "critic_report.json"]
 
 
 def test_onnx_graph_metadata_and_opset(stage: dict, cfg: FloraConfig) -> None:

@@ -190,8 +190,11 @@ def test_run_writes_checkpoint_metrics_and_mlflow(
         models_dir=tmp_path / "models",
         metrics_dir=tmp_path / "metrics",
     )
+    report = json.loads((tmp_path / "models/traversing/train_report.json").read_text())
+    assert report == m and m["mlflow_run_id"] and m["epochs"] == 2 and 0 <= m["auroc"] <= 1
+    # DVC's metrics file keeps the figures compared across experiments
     saved = json.loads((tmp_path / "metrics/train/traversing.json").read_text())
-    assert saved == m and m["mlflow_run_id"] and m["epochs"] == 2 and 0 <= m["auroc"] <= 1
+    assert saved == {k: m[k] for k in train_mod.KEY_METRICS}
     model, ckpt = load_checkpoint(tmp_path / "models/traversing/ensemble.pt")
     assert ckpt["run_id"] == m["mlflow_run_id"] and ckpt["signals"] == list(SIGNAL_NAMES)
     import mlflow
