@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 
 import pytest
+from tiny_eval import tiny_eval_config
 
 from common.config import load_config
 from common.pool import ExecutorError, iter_jobs, map_jobs
@@ -91,12 +92,7 @@ def test_the_evaluation_on_ray_gives_the_same_records(local_ray, synth_dir, etl_
 
     def run(backend: str) -> list[dict]:
         out = tmp_path / backend
-        cfg = load_config(ROOT / "params.yaml", {
-            "paths.logs": str(synth_dir / "logs"), "paths.maps": str(synth_dir / "maps"),
-            "paths.predicates": str(etl_small / "pred"), "paths.models": str(out / "models"),
-            "paths.metrics": str(out / "metrics"), "paths.reports": str(out / "reports"),
-            "evaluation.split": "train", "evaluation.scorers": ["er"],
-            "evaluation.scenario_s": 3.0, "evaluation.scenarios_per_type": 1,
+        cfg = tiny_eval_config(synth_dir, etl_small, tmp_path / backend, **{
             "evaluation.ablation_scenarios_per_type": 1, "evaluation.ablation_scorers": ["er"],
             "evaluation.ablation_num_proposals": [3], "evaluation.ablation_replan_hz": [10.0],
             "evaluation.ablation_proposers": ["pdm"], "evaluation.workers": 2,

@@ -15,8 +15,8 @@ from typing import NamedTuple
 import pytest
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
+from tiny_eval import tiny_eval_config
 
-from common.config import load_config
 from evaluation import report, stage
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -95,20 +95,7 @@ def report_html(synth_dir: Path, etl_small: Path, tmp_path_factory: pytest.TempP
     import matplotlib.pyplot as plt
 
     tmp = tmp_path_factory.mktemp("browser_report")
-    cfg = load_config(ROOT / "params.yaml", {
-        "paths.logs": str(synth_dir / "logs"),
-        "paths.maps": str(synth_dir / "maps"),
-        "paths.predicates": str(etl_small / "pred"),
-        "paths.models": str(tmp / "models"),
-        "paths.metrics": str(tmp / "metrics"),
-        "paths.reports": str(tmp / "reports"),
-        "evaluation.split": "train",  # the tiny set's test split may hold no log
-        "evaluation.scorers": ["er"],
-        "evaluation.scenario_s": 3.0,
-        "evaluation.scenarios_per_type": 1,
-        "evaluation.ablation_scenarios_per_type": 0,
-        "evaluation.workers": 1,
-    })
+    cfg = tiny_eval_config(synth_dir, etl_small, tmp)
     curves = cfg.path("models") / cfg.scenarios.types[0] / "curves.png"
     curves.parent.mkdir(parents=True)
     fig, ax = plt.subplots(figsize=(2, 1.5))

@@ -9,31 +9,12 @@ import shutil
 from pathlib import Path
 
 import pytest
+from tiny_eval import tiny_eval_config
 
-from common.config import load_config
 from evaluation import stage
 from evaluation.scenarios import ScenarioListError, pick_scenarios, read_list, write_list
 
-ROOT = Path(__file__).resolve().parents[2]
 RUN_TIME_FIELDS = ("wall_s", "timing_s")
-
-
-def _cfg(synth_dir: Path, etl_small: Path, out: Path, **over):
-    return load_config(ROOT / "params.yaml", {
-        "paths.logs": str(synth_dir / "logs"),
-        "paths.maps": str(synth_dir / "maps"),
-        "paths.predicates": str(etl_small / "pred"),
-        "paths.models": str(out / "models"),
-        "paths.metrics": str(out / "metrics"),
-        "paths.reports": str(out / "reports"),
-        "evaluation.split": "train",  # the tiny set's test split may hold no log
-        "evaluation.scorers": ["er"],
-        "evaluation.scenario_s": 3.0,
-        "evaluation.scenarios_per_type": 1,
-        "evaluation.ablation_scenarios_per_type": 0,
-        "evaluation.workers": 1,
-        **over,
-    })
 
 
 def _records(out: Path) -> list[dict]:
@@ -44,13 +25,13 @@ def _records(out: Path) -> list[dict]:
 @pytest.fixture(scope="module")
 def uninterrupted(synth_dir: Path, etl_small: Path, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("whole")
-    stage.run(_cfg(synth_dir, etl_small, out), progress=False)
+    stage.run(tiny_eval_config(synth_dir, etl_small, out), progress=False)
     return out
 
 
 def test_a_killed_run_resumes_where_it_stopped(synth_dir, etl_small, uninterrupted, tmp_path,
                                               monkeypatch) -> None:
-    cfg = _cfg(synth_dir, etl_small, tmp_path)
+    cfg = tiny_eval_config(synth_dir, etl_small, tmp_path)
     real = stage.run_scenario
     calls = []
 
@@ -82,12 +63,12 @@ def test_a_scenario_whose_log_is_broken_is_reported_and_skipped(synth_dir, etl_s
                                                                 uninterrupted, tmp_path) -> None:
     logs = tmp_path / "logs"
     shutil.copytree(synth_dir / "logs", logs)
-    cfg = _cfg(synth_dir, etl_small, tmp_path, **{"paths.logs": str(logs)})
+    cfg = tiny_eval_config(synth_dir, etl_small, tmp_path, **{"paths.logs": str(logs)})
     picked = pick_scenarios(cfg, cfg.path("predicates"), logs)
     write_list(tmp_path / "list.json", cfg, picked, "test")
     broken = picked["log_name"][0]
     (logs / f"{broken}.db").write_bytes(b"not a database")
-    cfg = _cfg(synth_dir, etl_small, tmp_path, **{"paths.logs": str(logs),
+    cfg = tiny_eval_config(synth_dir, etl_small, tmp_path, **{"paths.logs": str(logs),
                                                     "evaluation.scenario_list":
                                                     str(tmp_path / "list.json")})
     summary = stage.run(cfg, progress=False)
@@ -101,20 +82,21 @@ def test_a_scenario_whose_log_is_broken_is_reported_and_skipped(synth_dir, etl_s
 
 def test_a_committed_list_is_evaluated_exactly(synth_dir, etl_small, uninterrupted,
                                                tmp_path) -> None:
-    cfg = _cfg(synth_dir, etl_small, tmp_path)
+    cfg = tiny_eval_config(synth_dir, etl_small, tmp_path)
     picked = pick_scenarios(cfg, cfg.path("predicates"), cfg.path("logs"))
     path = write_list(tmp_path / "list.json", cfg, picked, "test")
     assert read_list(path, cfg).sort("scenario_id").equals(picked.sort("scenario_id"))
-    listed = _cfg(synth_dir, etl_small, tmp_path, **{"evaluation.scenario_list": str(path)})
+    listed = tiny_eval_config(synth_dir, etl_small, tmp_path,
+                              **{"evaluation.scenario_list": str(path)})
     stage.run(listed, progress=False)
     assert _records(tmp_path) == _records(uninterrupted)
 
 
 def test_a_list_for_other_scenario_lengths_is_refused(synth_dir, etl_small, tmp_path) -> None:
-    cfg = _cfg(synth_dir, etl_small, tmp_path)
+    cfg = tiny_eval_config(synth_dir, etl_small, tmp_path)
     path = write_list(tmp_path / "list.json", cfg,
                       pick_scenarios(cfg, cfg.path("predicates"), cfg.path("logs")), "test")
-    longer = _cfg(synth_dir, etl_small, tmp_path, **{"evaluation.scenario_s": 15.0})
+    longer = tiny_eval_config(synth_dir, etl_small, tmp_path, **{"evaluation.scenario_s": 15.0})
     with pytest.raises(ScenarioListError, match=r"list\.json: scenario_s 3\.0, but the "
                                                 r"configuration runs 15\.0"):
         read_list(path, longer)
@@ -125,7 +107,7 @@ def test_a_list_for_other_scenario_lengths_is_refused(synth_dir, etl_small, tmp_
 
 
 def test_scenarios_of_one_log_never_overlap(synth_dir, etl_small, tmp_path) -> None:
-    cfg = _cfg(synth_dir, etl_small, tmp_path, **{"evaluation.scenarios_per_type": 50})
+    cfg = tiny_eval_config(synth_dir, etl_small, tmp_path, **{"evaluation.scenarios_per_type": 50})
     picked = pick_scenarios(cfg, cfg.path("predicates"), cfg.path("logs"))
     need = int(cfg.evaluation.scenario_s * cfg.etl.hz) + cfg.etl.window_steps
     for (_, _log), g in picked.group_by(["scenario_type", "log_name"]):

@@ -6,27 +6,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from common.config import load_config
+from tiny_eval import tiny_eval_config
+
 from evaluation import report, stage
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_evaluate_then_report(synth_dir: Path, etl_small: Path, tmp_path: Path) -> None:
-    cfg = load_config(ROOT / "params.yaml", {
-        "paths.logs": str(synth_dir / "logs"),
-        "paths.maps": str(synth_dir / "maps"),
-        "paths.predicates": str(etl_small / "pred"),
-        "paths.models": str(tmp_path / "models"),
-        "paths.metrics": str(tmp_path / "metrics"),
-        "paths.reports": str(tmp_path / "reports"),
-        "evaluation.split": "train",  # the tiny set's test split may hold no log
-        "evaluation.scorers": ["er"],
-        "evaluation.scenario_s": 3.0,
-        "evaluation.scenarios_per_type": 1,
-        "evaluation.ablation_scenarios_per_type": 0,
-        "evaluation.workers": 1,
-    })
+    cfg = tiny_eval_config(synth_dir, etl_small, tmp_path)
     summary = stage.run(cfg, progress=False)  # the full summary, as in eval_summary.json
     saved = json.loads((tmp_path / "reports" / "eval_summary.json").read_text())
     assert saved == json.loads(json.dumps(summary))
