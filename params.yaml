@@ -104,18 +104,28 @@ training:
   alpha: 1.0e-3                # θ tightening step, α/lr as the paper's (docs/tuning.md, "training.alpha / beta")
   beta: 1.0e-1                 # ∧-weight step, β/lr as the paper's (docs/tuning.md, "training.alpha / beta")
   w_max: 5.0                   # cap of the ∧ gate logit; at 2.0 members drift to ⊤ (docs/tuning.md, "training.w_max")
-  max_epochs: 20               # lets the patience-10 stop act (docs/tuning.md, "training.max_epochs")
-  patience: 10                 # early stop: epochs without a better selected epoch (`select`)
-  select: val_auroc            # val_auroc (ties: val score) | val_loss (docs/tuning.md, "training.select")
+  max_epochs: 60               # the val-loss stop (patience 10) ends most types first (docs/tuning.md, "Driving rules")
+  patience: 10                 # early stop: epochs without a better val loss (`stop`)
+  select_accept: 0.95          # accept_auroc: val demonstrations to accept
+  stop: val_loss               # selected | val_loss: what `patience` counts (the paper's: val loss)
+  select: accept_auroc         # val_auroc | val_loss | accept_auroc: best AUROC accepting select_accept of val (docs/tuning.md, "training.select")
   max_train_windows: 500       # per type, seeded subset (docs/tuning.md, "training.max_train_windows")
   pool_below_train: 0          # a type with fewer windows trains on all types' (training/pooling.py); 0: never
   pool_below_val: 0
   min_epoch_windows: 512       # ≥ this many windows an epoch (docs/tuning.md, "training.min_epoch_windows")
   max_eval_windows: 250        # val windows (and up to 2× as many negatives) scored each epoch
   theta_jitter: 0.05           # members start from θ_init ± 5 % of the range (own seeds)
-  sign_init: random            # random | data: data ends ⊥ members but costs AUROC (docs/tuning.md, "training.sign_init")
-  crisp_off: 0.2               # |tanh w| below it in an ∨ pair: off (docs/tuning.md, "training.crisp_off")
-  crisp_and: 0.6               # ∧ where w∧ ≥ it, else ∨ (docs/tuning.md, "training.crisp_and")
+  sign_init: actions           # random | data | actions: action literals true on the demonstrations (docs/tuning.md, "training.sign_init")
+  crisp_off: 0.2               # soft gates: |tanh w| below it in an ∨ pair reads off (docs/tuning.md, "training.crisp_off")
+  crisp_and: 0.6               # soft gates: ∧ where w∧ ≥ it, else ∨ (docs/tuning.md, "training.crisp_and")
+  pairs: driving               # all | driving: no condition–condition pair, c–a pairs ∨ (docs/method.md §3)
+  aggregate_ops: and           # gated | and: aggregation and ensemble fixed to ∧ (docs/method.md §3)
+  gates: straight              # soft | straight: one-hot / sign forward, softmax / tanh gradient (docs/method.md §3)
+  min_support: 0.05            # prune rules whose condition holds on fewer train windows (docs/method.md §4)
+  min_confidence: 0.99         # prune rules the train windows break more often (docs/method.md §4)
+  prune_windows: 512           # train windows sampled for each pruning
+  prune_every: 4               # steps between prunings
+  shared_theta: true           # one θ per predicate for all members (docs/method.md §3)
   seed: 0
   device: auto                 # auto | cpu | cuda
   threads: 2                   # intra-op; 1 when stages share cores (docs/tuning.md, "training.threads")
@@ -150,6 +160,9 @@ evaluation:
   ablation_num_proposals: [3, 5, 10, 15, 20, 30]
   ablation_replan_hz: [20.0, 10.0, 5.0]
   ablation_proposers: [pdm, at]
+  tie_break: random            # random | progress | first: among scores within tie_tol of the best (docs/method.md §6)
+  tie_tol: 1.0e-3
+  ablation_tie_breaks: [random, progress, first]
   scenario_list: null             # a committed scenario list (JSON), or null: the seeded pick above
   ablation_scorers: [sln]
   bootstrap_resamples: 10000       # every interval: percentile bootstrap over scenarios

@@ -118,8 +118,15 @@ class TrainingConfig(_Section):
     w_max: float = _f("cap of the ∧ gate logit")
     max_epochs: int = _f("epochs at most", ge=1)
     patience: int = _f("early stop: epochs without a better selected epoch (`select`)", ge=1)
-    select: Literal["val_auroc", "val_loss"] = _f(
-        "which epoch's model is kept: best val AUROC (ties: best val score) or best val loss"
+    select: Literal["val_auroc", "val_loss", "accept_auroc"] = _f(
+        "which epoch's model is kept: best val AUROC (ties: best val score), best val loss, "
+        "or best AUROC among the epochs accepting ≥ select_accept of the val demonstrations"
+    )
+    select_accept: float = _f("accept_auroc: the share of val demonstrations to accept", gt=0,
+                              le=1)
+    stop: Literal["selected", "val_loss"] = _f(
+        "early stop after `patience` epochs without a better selected epoch, or without a "
+        "better val loss (the paper's)"
     )
     min_epoch_windows: int = _f(
         "an epoch draws at least this many training windows (whole shuffled passes; 0: one "
@@ -134,9 +141,9 @@ class TrainingConfig(_Section):
         "val windows (and 2× negatives) scored each epoch (None: all)", ge=1
     )
     theta_jitter: float = _f("per-member θ init spread (× the θ range)", ge=0)
-    sign_init: Literal["data", "random"] = _f(
+    sign_init: Literal["data", "actions", "random"] = _f(
         "negation-gate signs at the start: each literal true on the training demonstrations on "
-        "average (data), or random"
+        "average (data), only the action literals so (actions), or random"
     )
     crisp_off: float = _f(
         "crisp reading of a negation gate with |tanh(w)| below this: switched off, its ∨ pair a "
@@ -150,6 +157,29 @@ class TrainingConfig(_Section):
         gt=0,
         lt=1,
     )
+    pairs: Literal["all", "driving"] = _f(
+        "propositional pairs: all C(P, 2), or driving (action–action and action–condition "
+        "pairs, the latter fixed to ∨: every rule keeps an action)"
+    )
+    aggregate_ops: Literal["gated", "and"] = _f(
+        "aggregation and ensemble gates: learned ∧/∨ (gated, with the β step) or fixed ∧ (and)"
+    )
+    gates: Literal["soft", "straight"] = _f(
+        "temporal, negation and pair gates: softmax / tanh (soft), or the crisp selection "
+        "forward with the soft gradient (straight: the soft network reads as its rules)"
+    )
+    min_support: float = _f(
+        "after training, a rule whose condition holds on fewer than this share of the train "
+        "windows is pruned (read as ⊤); 0: none (needs aggregate_ops: and)", ge=0, lt=1
+    )
+    min_confidence: float = _f(
+        "a pair (rule) that holds on fewer than this share of the train windows is pruned (⊤), "
+        "re-decided every epoch; 0: none (needs aggregate_ops: and)", ge=0, le=1
+    )
+    prune_windows: int = _f("train windows sampled for each pruning", ge=1)
+    prune_every: int = _f("steps between prunings (within each epoch, from its first)", ge=1)
+    shared_theta: bool = _f("one θ per predicate shared by all members of a type (else one "
+                            "θ set per member)")
     seed: int = _f("seed of the members' init and the shuffling")
     device: Literal["auto", "cpu", "cuda"] = _f("auto: CUDA when present, else the CPU")
     threads: int = _f("torch intra-op threads", ge=1)
@@ -198,6 +228,14 @@ class EvaluationConfig(_Section):
     ablation_num_proposals: list[int] = _f("proposal counts of the #proposals ablation")
     ablation_replan_hz: list[float] = _f("re-planning rates of the re-planning ablation")
     ablation_proposers: list[Literal["pdm", "at"]] = _f("proposers of the proposer ablation")
+    tie_break: Literal["random", "progress", "first"] = _f(
+        "how the planner picks among candidates whose scores are within tie_tol of the best: "
+        "random (seeded), progress (the most distance driven) or first (candidate order)"
+    )
+    tie_tol: float = _f("scores within this of the best are tied", ge=0)
+    ablation_tie_breaks: list[Literal["random", "progress", "first"]] = _f(
+        "tie-break rules of the tie-break ablation"
+    )
     scenario_list: Path | None = _f(
         "a fixed, committed list of scenarios (JSON) to evaluate instead of a seeded pick of "
         "`scenarios_per_type` (relative to params.yaml's directory)"

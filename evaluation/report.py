@@ -291,7 +291,9 @@ def _strictly_best(doc: _Doc, summary: dict) -> None:
 
 
 ABLATION_AXES = (("num_proposals", "proposals per re-plan"),
-                 ("replan_hz", "re-planning rate (Hz)"), ("proposer", "proposer"))
+                 ("replan_hz", "re-planning rate (Hz)"), ("proposer", "proposer"),
+                 ("tie_break", "tie-break among scores within evaluation.tie_tol (random: "
+                               "the rules only; progress, first: a planner's rule)"))
 
 
 def _ablations(doc: _Doc, summary: dict, reports: Path, figures: Path) -> None:

@@ -19,6 +19,8 @@ def variants(cfg: FloraConfig) -> dict[str, dict]:
         out[f"replan_hz={hz:g}"] = {"replan_hz": hz}
     for p in e.ablation_proposers:
         out[f"proposer={p}"] = {"proposer": p}
+    for rule in e.ablation_tie_breaks:
+        out[f"tie_break={rule}"] = {"tie_break": rule}
     return out
 
 
@@ -27,7 +29,7 @@ def sim_config(cfg: FloraConfig, overrides: dict | None = None):
 
     e = cfg.evaluation
     o = {"num_proposals": e.num_proposals, "replan_hz": e.replan_hz, "proposer": e.proposer,
-         **(overrides or {})}
+         "tie_break": e.tie_break, **(overrides or {})}
     every = max(1, int(round(cfg.etl.hz / o["replan_hz"])))
     return SimConfig(
         steps=int(round(e.scenario_s * cfg.etl.hz)),
@@ -39,4 +41,7 @@ def sim_config(cfg: FloraConfig, overrides: dict | None = None):
         lateral_offsets_m=tuple(e.proposals.lateral_offsets_m),
         at_accels_mps2=tuple(e.proposals.at_accels_mps2),
         at_durations_s=tuple(e.proposals.at_durations_s),
+        tie_break=o["tie_break"],
+        tie_tol=e.tie_tol,
+        seed=e.seed,
     )

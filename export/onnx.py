@@ -27,7 +27,7 @@ from export.graph import OPSET, PARITY_TOL, SCHEMA_VERSION, random_windows, sess
 from export.graph import Nodes as _Nodes
 from export.graph import save as _save
 from export.graph import set_metadata as _set_metadata
-from training.sln import ScoringLogicNetwork
+from training.sln import ScoringLogicNetwork, gate_weights
 
 logger = logging.getLogger(__name__)
 
@@ -193,10 +193,10 @@ class _LogicGraph(_Nodes):
     def applies(model: ScoringLogicNetwork) -> bool:
         return _PredicateGraph.applies(model) and 0 < model.hardness <= SHIFT_FREE_MAX_HARDNESS
 
-    def _pair(self, a: str, b: str, logits: torch.Tensor) -> str:
+    def _pair(self, a: str, b: str, logits: torch.Tensor, straight: bool = False) -> str:
         """One gated ∧/∨ of a and b, ``logits`` [..., 2] broadcast against them:
         `training.sln._gated`, b + (a − b)·u with u = σ(−h·(a − b))·(w∧ − w∨) + w∨."""
-        w = logits.softmax(-1).numpy()  # [..., 2]
+        w = gate_weights(logits, straight).numpy()  # [..., 2]
         d = self.op("Sub", a, b)
         u = self.op("Sigmoid", self.op("Mul", d, self.neg_h))
         u = self.op("Add", self.op("Mul", u, self.const(w[..., 0] - w[..., 1])),
@@ -261,7 +261,7 @@ class _LogicGraph(_Nodes):
         out = []
         for k, x in enumerate(blocks):
             for layer in m.temporal:
-                g = layer.gate[k].softmax(-1).numpy()[self.stored]  # [P, 3]: G, F, identity
+                g = layer.weights()[k].numpy()[self.stored]  # [P, 3]: G, F, identity
                 up = self.op("Exp", self.op("Mul", x, h))  # weights of F; 1 / up those of G
                 down = self.op("Reciprocal", up)
                 if layer.last:  # t = 0: reductions over all steps → [1, P, N]
@@ -290,7 +290,7 @@ class _LogicGraph(_Nodes):
         # inputs in one Gather along P, then pairs last ([M, N, 2C]): the gates broadcast as
         # rows, which onnxruntime runs fastest (docs/tuning.md, "Logic graph arrangement")
         prop = m.propositional
-        neg = torch.tanh(prop.neg).detach().numpy()  # [M, C, 2]
+        neg = prop.literal_weights().detach().numpy()  # [M, C, 2]
         c = neg.shape[1]
         order = torch.tensor(tree_order(c) if self.mode == "tree" else range(c))
         pairs = torch.cat([prop.j[order], prop.k[order]])  # the clusters in tree order
@@ -300,7 +300,11 @@ class _LogicGraph(_Nodes):
         both = self.op("Mul", both, self.const(neg.transpose(0, 2, 1).reshape(n_members, 1, 2 * c)))
         a, b = self.op("Slice", both, self.ints([0]), self.ints([c]), self.ints([2])), \
             self.op("Slice", both, self.ints([c]), self.ints([2 * c]), self.ints([2]))
-        clusters = self._pair(a, b, prop.gate[:, None, order])  # [M, N, C]
+        clusters = self._pair(a, b, prop.gate[:, None, order], prop.straight)  # [M, N, C]
+        if bool(prop.pruned.any()):  # pruned pairs → 1: c·keep + pruned (exact for 0/1)
+            mask = prop.pruned[:, order].numpy().astype(np.float32)[:, None]  # [M, 1, C]
+            clusters = self.op("Add", self.op("Mul", clusters, self.const(1.0 - mask)),
+                               self.const(mask))
         member = self._aggregate(clusters, c, 2, m.aggregate.gate[:, None], True)
         member = self.op("Reshape", member, self.ints([n_members, -1]))  # [M, N]
         score = self._aggregate(member, n_members, 0, m.ensemble.gate[0, :, None], False)

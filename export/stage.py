@@ -22,7 +22,7 @@ from common.config import FloraConfig
 logger = logging.getLogger(__name__)
 
 # metrics/export/<type>.json (what `dvc metrics show` compares); the rest: export_report.json
-KEY_METRICS = ("rules", "fidelity_sign_agreement", "onnx_max_abs_diff")
+KEY_METRICS = ("rules", "rules_without_action", "fidelity_sign_agreement", "onnx_max_abs_diff")
 
 ALIAS = "champion"  # MLflow reserves "latest"
 
@@ -144,6 +144,9 @@ def run(
         "parity_windows": report["checked_windows"],
         "real_windows": report["real_windows"],
         "rules": summary["rules"],
+        # rules with no action literal ("condition → ⊥"): they constrain the world, not the plan
+        "rules_without_action": sum(not r["then"] for r in doc["ensemble"]["rules"] or []),
+        "ensemble_contradiction": doc["ensemble"]["contradiction"],
         "condition_predicates": summary["conditions"],
         "action_predicates": summary["actions"],
         "ensemble_trivial": doc["ensemble"]["trivial"],

@@ -31,7 +31,7 @@ LAYERS = [
     ["evaluation.baselines", "evaluation.runs", "evaluation.scenarios", "evaluation.records"],
     ["evaluation.scorers", "evaluation.summary"],
     ["evaluation.stage"],
-    ["evaluation.report", "evaluation.real_data"],
+    ["evaluation.report", "evaluation.real_data", "evaluation.ranking"],
     ["pipeline"],
     ["benchmarks"],
 ]

@@ -97,7 +97,12 @@ def load_checkpoint(path: Path) -> tuple[ScoringLogicNetwork, dict]:
         seed=t["seed"],
         crisp_off=t.get("crisp_off", 0.0),  # checkpoints before it: sign(w) (docs/method.md §5)
         crisp_and=t.get("crisp_and", 0.5),  # … and the argmax of each ∧/∨ gate
+        pairs=t.get("pairs", "all"),  # checkpoints before it: all C(P, 2) pairs
+        aggregate_ops=t.get("aggregate_ops", "gated"),  # … learned ∧/∨ gates
+        gates=t.get("gates", "soft"),  # … softmax gates and tanh negations
     )
-    model.load_state_dict(ckpt["state_dict"])
+    state = dict(ckpt["state_dict"])
+    state.setdefault("propositional.pruned", model.propositional.pruned)  # … nothing pruned
+    model.load_state_dict(state)
     model.eval()
     return model, ckpt

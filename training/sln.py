@@ -177,6 +177,26 @@ class _TemporalReduce(torch.autograd.Function):
         return gx, gw, None
 
 
+# ------------------------------------------------------------------------------ gates
+
+
+def gate_weights(logits: Tensor, straight: bool = False) -> Tensor:
+    """Selection weights of gate logits [..., k]: the softmax, or (``straight``) the one-hot of
+    the argmax in the forward pass with the softmax's gradient (straight-through), so the soft
+    network selects exactly what the crisp rules read (docs/method.md §3)."""
+    soft = logits.softmax(-1)
+    if not straight:
+        return soft
+    hard = nn.functional.one_hot(logits.argmax(-1), logits.shape[-1]).to(soft.dtype)
+    return hard + (soft - soft.detach())  # forward: exactly the one-hot (s − s = 0)
+
+
+def literal_weights(w: Tensor, straight: bool = False) -> Tensor:
+    """Negation gates: tanh(w), or (``straight``) sign(w) forward with tanh's gradient."""
+    t = torch.tanh(w)
+    return t if not straight else torch.sign(w) + (t - t.detach())
+
+
 # ------------------------------------------------------------------------------ layers
 
 
@@ -186,14 +206,19 @@ class TemporalLayer(nn.Module):
     ``last=True`` returns only t = 0 (ρ(·) = ρ(·, 0)), a plain reduction over time.
     """
 
-    def __init__(self, members: int, predicates: int, last: bool) -> None:
+    def __init__(self, members: int, predicates: int, last: bool, straight: bool = False
+                 ) -> None:
         super().__init__()
-        self.last = last
+        self.last, self.straight = last, straight
         self.gate = nn.Parameter(torch.zeros(members, predicates, 3))  # logits: G, F, id
+
+    def weights(self) -> Tensor:
+        """[M, P, 3] selection weights of G, F, identity (`gate_weights`)."""
+        return gate_weights(self.gate, self.straight)
 
     def forward(self, x: Tensor, h: float, hard: bool = False) -> Tensor:
         # x: [M, P, B, T] (time last, natural order: index 0 is t = 0)
-        g = self.gate.softmax(-1)[:, :, None, :]  # [M, P, 1, 3]
+        g = self.weights()[:, :, None, :]  # [M, P, 1, 3]
         if hard:  # crisp: the selected operator only
             g = nn.functional.one_hot(self.gate.argmax(-1), 3).to(x.dtype)[:, :, None]
         if torch.is_grad_enabled() and not hard:  # training: fused forward + analytic backward
@@ -211,19 +236,42 @@ class TemporalLayer(nn.Module):
         return g[..., 0:1] * always + g[..., 1:2] * eventually + g[..., 2:3] * x
 
 
-def pair_indices(p: int) -> tuple[Tensor, Tensor]:
-    """All pairs j < k of p predicates (row-major: (0,1), (0,2), …, (p-2, p-1))."""
+def pair_indices(p: int, actions: int | None = None) -> tuple[Tensor, Tensor]:
+    """All pairs j < k of p predicates (row-major: (0,1), (0,2), …, (p-2, p-1)); with
+    ``actions`` (the first predicates are actions) only the pairs whose first member is one:
+    action–action and action–condition pairs, no condition–condition pair."""
     j, k = torch.triu_indices(p, p, offset=1)
+    if actions is not None:
+        keep = j < actions
+        j, k = j[keep], k[keep]
     return j, k
 
 
-class PropositionalLayer(nn.Module):
-    """All C(P, 2) pairs; each input through a negation gate tanh(w)·x, the pair through a
-    2-way selection over {∧, ∨}."""
+# a pair fixed to ∨: its gate logits (∧, ∨); softmax gives w∧ = e^−60 ≈ 9e−27, read as ∨ by
+# every crisp threshold, and the same constants in every exported graph
+OR_LOGITS = (-30.0, 30.0)
+AND_LOGITS = (30.0, -30.0)  # a gate fixed to ∧ (`Aggregation` with ``fixed_and``)
 
-    def __init__(self, members: int, predicates: int, generator: torch.Generator) -> None:
+
+class PropositionalLayer(nn.Module):
+    """All C(P, 2) pairs (``pairs="all"``), or only the pairs that hold an action
+    (``"driving"``: `pair_indices` with ``actions``); each input through a negation gate
+    tanh(w)·x, the pair through a 2-way selection over {∧, ∨}. In ``driving`` an
+    action–condition pair is fixed to ∨, ¬?c ∨ ¬?a: the implication "c → a" (or its
+    variants), whose clause keeps its action literal through every CNF step, where c ∧ a
+    would split into a rule over the condition alone (docs/method.md §3)."""
+
+    def __init__(
+        self,
+        members: int,
+        predicates: int,
+        generator: torch.Generator,
+        actions: int | None = None,
+        straight: bool = False,
+    ) -> None:
         super().__init__()
-        j, k = pair_indices(predicates)
+        self.straight = straight
+        j, k = pair_indices(predicates, actions)
         self.register_buffer("j", j, persistent=False)
         self.register_buffer("k", k, persistent=False)
         c = len(j)
@@ -231,24 +279,46 @@ class PropositionalLayer(nn.Module):
         sign = torch.randint(0, 2, (members, c, 2), generator=generator) * 2 - 1
         self.neg = nn.Parameter(sign * (1.0 + 0.5 * torch.rand(members, c, 2, generator=generator)))
         self.gate = nn.Parameter(0.1 * torch.randn(members, c, 2, generator=generator))  # ∧, ∨
+        or_only = k >= actions if actions is not None else torch.zeros(c, dtype=torch.bool)
+        self.register_buffer("or_only", or_only, persistent=False)
+        # [M, C] pairs read as ⊤ (value 1 in both semantics): rules without support in the
+        # demonstrations (`training.train.prune_unsupported`), dropped from the ∧ aggregation
+        self.register_buffer("pruned", torch.zeros(members, c, dtype=torch.bool))
+        self.fix_gates_()
+
+    @torch.no_grad()
+    def fix_gates_(self) -> None:
+        """Reset the ∨-only pairs' gate logits to `OR_LOGITS` (after every optimiser step)."""
+        if bool(self.or_only.any()):
+            self.gate[:, self.or_only] = self.gate.new_tensor(OR_LOGITS)
 
     def forward(
         self, x: Tensor, h: float, hard: bool = False, off: float = 0.0, and_at: float = 0.5
     ) -> Tensor:
         # x: [M, B, P] → clusters [M, B, C]
-        neg = torch.sign(self.neg) if hard else torch.tanh(self.neg)  # [M, C, 2]
+        neg = torch.sign(self.neg) if hard else self.literal_weights()  # [M, C, 2]
         # index_select, not x[:, :, j]: the same values, a faster backward (index_add, not
         # index_put; docs/tuning.md, "Pair gathers with index_select")
         a = x.index_select(2, self.j) * neg[:, None, :, 0]
         b = x.index_select(2, self.k) * neg[:, None, :, 1]
         if not hard:
-            return _gated(a, b, self.gate[:, None], h, hard)
+            return self._unpruned(_gated(a, b, self.gate[:, None], h, hard, self.straight))
         if off > 0:  # switched-off literals (`switched_off`): their ∨ reads b ∨ ¬b
             off_a, off_b = self.switched_off(off, and_at)
             a = torch.where(off_a[:, None], -b, a)
             b = torch.where(off_b[:, None], -a, b)
-        return torch.where(self.reads_and(and_at)[:, None], torch.minimum(a, b),
-                           torch.maximum(a, b))
+        return self._unpruned(torch.where(self.reads_and(and_at)[:, None], torch.minimum(a, b),
+                                          torch.maximum(a, b)))
+
+    def literal_weights(self) -> Tensor:
+        """[M, C, 2] the negation gates' factors (`literal_weights`)."""
+        return literal_weights(self.neg, self.straight)
+
+    def _unpruned(self, c: Tensor) -> Tensor:
+        """Pruned pairs → 1 (⊤); c: [M, B, C]."""
+        if not torch.compiler.is_compiling() and not bool(self.pruned.any()):
+            return c  # (torch.export cannot branch on a buffer's values: it keeps the where)
+        return torch.where(self.pruned[:, None], torch.ones((), dtype=c.dtype, device=c.device), c)
 
     def reads_and(self, and_at: float = 0.5) -> Tensor:
         """[M, C]: the crisp operator of each pair, ∧ where its ∧ weight is ≥ ``and_at``, else
@@ -273,7 +343,8 @@ class PropositionalLayer(nn.Module):
         return off_a, small[..., 1] & is_or & ~off_a
 
 
-def _gated(a: Tensor, b: Tensor, logits: Tensor, h: float, hard: bool) -> Tensor:
+def _gated(a: Tensor, b: Tensor, logits: Tensor, h: float, hard: bool, straight: bool = False
+           ) -> Tensor:
     """w∧·(a ∧ b) + w∨·(a ∨ b) with (w∧, w∨) = softmax(logits) (or one-hot when hard)."""
     if hard:
         return torch.where(
@@ -281,7 +352,7 @@ def _gated(a: Tensor, b: Tensor, logits: Tensor, h: float, hard: bool) -> Tensor
         )
     # soft-min2 = a·s + b·(1 − s) and soft-max2 = a·(1 − s) + b·s share s = σ(h(b − a)), so
     # w∧·min + w∨·max = b + (a − b)·u with u = w∨ + (w∧ − w∨)·s: one sigmoid, five ops
-    w = logits.softmax(-1)
+    w = gate_weights(logits, straight)
     d = a - b
     u = torch.sigmoid(d * -h).mul(w[..., 0] - w[..., 1]).add(w[..., 1])
     return torch.addcmul(b, d, u)
@@ -296,14 +367,18 @@ class Aggregation(nn.Module):
     Gate logits: [M, n−1, 2] (∧, ∨); `and_logits()` lists every ∧ logit for the β step.
     """
 
-    def __init__(self, members: int, inputs: int, mode: str, generator: torch.Generator) -> None:
+    def __init__(
+        self, members: int, inputs: int, mode: str, generator: torch.Generator,
+        fixed_and: bool = False,
+    ) -> None:
         super().__init__()
         if mode not in ("chain", "tree"):
             raise ValueError(f"aggregation mode {mode!r}: expected 'chain' or 'tree'")
-        self.mode, self.inputs = mode, inputs
+        self.mode, self.inputs, self.fixed_and = mode, inputs, fixed_and
         self.gate = nn.Parameter(
             0.1 * torch.randn(members, max(inputs - 1, 1), 2, generator=generator)
         )
+        self.fix_gates_()
         # tree: how many gates each level uses
         sizes, n = [], inputs
         while n > 1:
@@ -334,6 +409,12 @@ class Aggregation(nn.Module):
     def and_logits(self) -> Tensor:
         return self.gate[..., 0]
 
+    @torch.no_grad()
+    def fix_gates_(self) -> None:
+        """``fixed_and``: every gate back to `AND_LOGITS` (after every optimiser step)."""
+        if self.fixed_and:
+            self.gate.copy_(self.gate.new_tensor(AND_LOGITS).expand_as(self.gate))
+
 
 # ------------------------------------------------------------------------------ the network
 
@@ -355,26 +436,47 @@ class ScoringLogicNetwork(nn.Module):
         seed: int = 0,
         crisp_off: float = 0.0,
         crisp_and: float = 0.5,
+        pairs: str = "all",
+        aggregate_ops: str = "gated",
+        gates: str = "soft",
     ) -> None:
         super().__init__()
+        if pairs not in ("all", "driving"):
+            raise ValueError(f"pairs {pairs!r}: expected 'all' or 'driving'")
+        if aggregate_ops not in ("gated", "and"):
+            raise ValueError(f"aggregate_ops {aggregate_ops!r}: expected 'gated' or 'and'")
+        if gates not in ("soft", "straight"):
+            raise ValueError(f"gates {gates!r}: expected 'soft' or 'straight'")
+        self.aggregate_ops, self.gates = aggregate_ops, gates
+        straight = gates == "straight"  # temporal, negation and pair gates
+        if straight:  # the soft network already reads sign(w) and argmax: so must the crisp
+            crisp_off, crisp_and = 0.0, 0.5
         gen = torch.Generator().manual_seed(seed)
         self.predicates = predicate_layer  # [B, T, S] → [M, B, T, P]
         p = predicate_layer.num_predicates
+        self.pairs = pairs
+        actions = None
+        if pairs == "driving":
+            actions = getattr(predicate_layer, "num_actions", None)
+            if not actions:
+                raise ValueError("pairs='driving' needs a predicate layer whose first "
+                                 "predicates are actions (`PredicateLayer.num_actions` ≥ 1)")
         self.members, self.hardness = members, hardness
         self.crisp_off = float(crisp_off)  # hard mode: `PropositionalLayer.switched_off`
         self.crisp_and = float(crisp_and)  # hard mode: `PropositionalLayer.reads_and`
         self.temporal = nn.ModuleList(
             [
-                TemporalLayer(members, p, last=(i == temporal_layers - 1))
+                TemporalLayer(members, p, last=(i == temporal_layers - 1), straight=straight)
                 for i in range(temporal_layers)
             ]
         )
         for layer in self.temporal:  # start undecided but not uniform: members differ
             nn.init.normal_(layer.gate, std=0.5, generator=gen)
-        self.propositional = PropositionalLayer(members, p, gen)
-        clusters = p * (p - 1) // 2
-        self.aggregate = Aggregation(members, clusters, aggregation, gen)
-        self.ensemble = Aggregation(1, members, aggregation, gen)
+        self.propositional = PropositionalLayer(members, p, gen, actions, straight)
+        clusters = len(self.propositional.j)
+        fixed = aggregate_ops == "and"
+        self.aggregate = Aggregation(members, clusters, aggregation, gen, fixed)
+        self.ensemble = Aggregation(1, members, aggregation, gen, fixed)
 
     def member_scores(self, signals: Tensor, hard: bool = False) -> Tensor:
         """[M, B] scores of each member."""
@@ -405,10 +507,21 @@ class ScoringLogicNetwork(nn.Module):
 
     @torch.no_grad()
     def raise_and_weights(self, beta: float, w_max: float) -> None:
-        """Algorithm 1's β step: every aggregation layer's ∧ weight w∧ ← min(w∧ + β, w_max)."""
+        """Algorithm 1's β step: every aggregation layer's ∧ weight w∧ ← min(w∧ + β, w_max)
+        (gates fixed to ∧ stay as they are)."""
         for layer in self.aggregation_layers():
-            layer.gate[..., 0].add_(beta).clamp_(max=w_max)
+            if not layer.fixed_and:
+                layer.gate[..., 0].add_(beta).clamp_(max=w_max)
+
+    def fix_gates_(self) -> None:
+        """The gates fixed by the structure back to their constants (after every step)."""
+        self.propositional.fix_gates_()
+        for layer in self.aggregation_layers():
+            layer.fix_gates_()
 
 
-def num_clusters(p: int) -> int:
-    return math.comb(p, 2)
+def num_clusters(p: int, actions: int | None = None) -> int:
+    """Pairs of the propositional layer: C(P, 2), or C(A, 2) + A·(P − A) with ``actions``."""
+    if actions is None:
+        return math.comb(p, 2)
+    return math.comb(actions, 2) + actions * (p - actions)

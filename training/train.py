@@ -37,7 +37,8 @@ from training.sln import ScoringLogicNetwork
 logger = logging.getLogger(__name__)
 
 # metrics/train/<type>.json (what `dvc metrics show` compares); the rest: train_report.json
-KEY_METRICS = ("epochs", "val_score", "auroc", "trivial_fraction", "fidelity")
+KEY_METRICS = ("epochs", "val_score", "val_accept", "auroc", "trivial_fraction", "fidelity",
+               "ensemble_fidelity")
 
 def select_device(preference: str) -> torch.device:
     if preference == "cuda" and not torch.cuda.is_available():
@@ -49,9 +50,8 @@ def select_device(preference: str) -> torch.device:
 
 def build_model(cfg: FloraConfig, names: list[str]) -> ScoringLogicNetwork:
     t = cfg.training
-    layer = PredicateLayer(
-        names, SIGNAL_NAMES, members=t.members, jitter=t.theta_jitter, seed=t.seed
-    )
+    jitter = 0.0 if t.shared_theta else t.theta_jitter  # shared: all members start equal
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=t.members, jitter=jitter, seed=t.seed)
     return ScoringLogicNetwork(
         layer,
         members=t.members,
@@ -61,16 +61,24 @@ def build_model(cfg: FloraConfig, names: list[str]) -> ScoringLogicNetwork:
         seed=t.seed,
         crisp_off=t.crisp_off,
         crisp_and=t.crisp_and,
+        pairs=t.pairs,
+        aggregate_ops=t.aggregate_ops,
+        gates=t.gates,
     )
 
 
-def tighten_(model: ScoringLogicNetwork, alpha: float) -> None:
-    """θ ← θ − α·sign(∂J/∂θ) = θ + α·sign(∂loss/∂θ) (loss = −J), then clamp to the ranges."""
+def tighten_(model: ScoringLogicNetwork, alpha: float, shared: bool = False) -> None:
+    """θ ← θ − α·sign(∂J/∂θ) = θ + α·sign(∂loss/∂θ) (loss = −J), then clamp to the ranges.
+    ``shared`` (`training.shared_theta`): then every member's θ ← the members' mean, so the
+    ensemble reads one θ per predicate (the members' rows stay bit-for-bit equal, which the
+    exported graphs and the rule atoms take as one θ)."""
     layer = model.predicates
     with torch.no_grad():
         if alpha > 0 and layer.theta_raw.grad is not None:
             layer.theta_raw.add_(alpha * torch.sign(layer.theta_raw.grad))
         layer.clamp_()
+        if shared and layer.theta_raw.dim() == 2:
+            layer.theta_raw.copy_(layer.theta_raw.mean(0, keepdim=True).expand_as(layer.theta_raw))
 
 
 @torch.no_grad()
@@ -152,7 +160,8 @@ def load_data(
 
 @torch.no_grad()
 def init_signs_from_data(
-    model: ScoringLogicNetwork, windows: torch.Tensor, samples: int = 256, seed: int = 0
+    model: ScoringLogicNetwork, windows: torch.Tensor, samples: int = 256, seed: int = 0,
+    actions_only: bool = False,
 ) -> torch.Tensor:
     """``training.sign_init: data``: give every negation gate the sign that makes its literal
     true on the demonstrations on average; the magnitudes stay random. Returns the mean atom
@@ -164,7 +173,10 @@ def init_signs_from_data(
     (its soft mix at the start) decides; exact zeros keep their random sign. The price: the
     members' ∨ pairs then read "at most one literal false", which lets a plan that breaks one
     predicate through, so AUROC can drop. Not the default for that reason (docs/tuning.md,
-    "training.sign_init").
+    "training.sign_init"). ``actions_only`` (``sign_init: actions``): only the action inputs
+    get the data's sign, the conditions keep their random one: a rule whose condition never
+    holds on the demonstrations then asks for what they do anyway, so two such rules cannot
+    ask for opposite actions (which the CNF resolves into "condition → ⊥").
     """
     gen = torch.Generator().manual_seed(seed)
     pick = torch.randperm(len(windows), generator=gen)[:samples].to(windows.device)
@@ -172,21 +184,68 @@ def init_signs_from_data(
     mean = x.mean(-1)  # [M, P]
     sign = torch.sign(mean)
     prop = model.propositional
+    actions = getattr(model.predicates, "num_actions", None) if actions_only else None
     for side, idx in ((0, prop.j), (1, prop.k)):
         s = sign[:, idx]  # [M, C]
         w = prop.neg[..., side]
-        prop.neg[..., side] = torch.where(s != 0, w.abs() * s, w)
+        take = s != 0
+        if actions_only:
+            take &= (idx < (actions or 0))[None]
+        prop.neg[..., side] = torch.where(take, w.abs() * s, w)
     return mean
 
 
-def _atoms(model: ScoringLogicNetwork, signals: torch.Tensor) -> torch.Tensor:
-    """The propositional layer's inputs: [B, T, S] → [M, P, B] (soft, no grad)."""
+def _atoms(model: ScoringLogicNetwork, signals: torch.Tensor, hard: bool = False
+           ) -> torch.Tensor:
+    """The propositional layer's inputs: [B, T, S] → [M, P, B] (soft or crisp, no grad)."""
     rows = getattr(model.predicates, "predicate_major", None)
     x = (rows(signals) if rows is not None
          else model.predicates(signals).permute(0, 3, 1, 2).contiguous())
     for layer in model.temporal:
-        x = layer(x, model.hardness)
+        x = layer(x, model.hardness, hard)
     return x
+
+
+@torch.no_grad()
+def prune_unsupported(
+    model: ScoringLogicNetwork, windows: torch.Tensor, min_support: float,
+    min_confidence: float = 0.0, batch: int = 256,
+) -> dict[str, torch.Tensor]:
+    """Read as ⊤ (prune) every pair whose crisp rule the demonstrations ``windows`` do not
+    back: an action–condition rule "c → a" whose condition holds (its crisp condition literal
+    false) on fewer than ``min_support`` of them (never tested: it describes what the
+    training towns lack, and rejects every plan where that condition occurs), and any pair
+    that holds on fewer than ``min_confidence`` of them (a rule the demonstrations break is
+    not theirs). Recomputed from the unpruned values, so a pair can come back. A member
+    keeps at least its most confident pair. Returns support and confidence [M, C] (support
+    NaN for action–action pairs)."""
+    prop = model.propositional
+    if model.aggregate_ops != "and":
+        raise ValueError("training.min_support / min_confidence need training.aggregate_ops: "
+                         "and (a pruned pair is ⊤, which only an ∧ drops)")
+    sign = torch.sign(prop.neg[..., 1])  # [M, C]: the second literal's crisp sign
+    holds = torch.zeros_like(sign)
+    sat = torch.zeros_like(sign)
+    kept = prop.pruned.clone()
+    prop.pruned.zero_()
+    try:
+        for i in range(0, len(windows), batch):
+            x = _atoms(model, windows[i : i + batch], hard=True)  # [M, P, B]
+            lit = x.index_select(1, prop.k) * sign[..., None]  # [M, C, B]
+            holds += (lit < 0).sum(-1)
+            c = prop(x.transpose(1, 2), model.hardness, True, model.crisp_off, model.crisp_and)
+            sat += (c > 0).sum(1)  # [M, C]
+    except BaseException:
+        prop.pruned.copy_(kept)
+        raise
+    n = max(len(windows), 1)
+    support, confidence = holds / n, sat / n
+    support = torch.where(prop.or_only[None], support, torch.full_like(support, float("nan")))
+    pruned = (prop.or_only[None] & (support < min_support)) | (confidence < min_confidence)
+    all_gone = pruned.all(1)  # never prune a whole member
+    pruned[all_gone, confidence[all_gone].argmax(1)] = False
+    prop.pruned.copy_(pruned)
+    return {"support": support, "confidence": confidence}
 
 
 def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> dict:
@@ -196,55 +255,52 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
     t = cfg.training
     torch.manual_seed(t.seed)
     model = build_model(cfg, data.names).to(device)
-    if t.sign_init == "data":
-        init_signs_from_data(model, data.train, seed=t.seed)
+    if t.sign_init in ("data", "actions"):
+        init_signs_from_data(model, data.train, seed=t.seed, actions_only=t.sign_init == "actions")
     opt = torch.optim.Adam(model.parameters(), lr=t.lr)
     gen = torch.Generator().manual_seed(t.seed)
     history: list[dict] = []
-    best = {"key": (-float("inf"), -float("inf")), "epoch": -1, "state": None}
+    best: dict = {"key": None, "epoch": -1, "state": None}
     best_loss, loss_epoch, stale = float("inf"), 0, 0
     steps = data.train.shape[1]
     n = len(data.train)
     passes = max(1, math.ceil(t.min_epoch_windows / n))  # small types: several passes an epoch
+    prunes = t.min_support > 0 or t.min_confidence > 0
     for epoch in range(t.max_epochs):
         model.train()
         t0 = time.perf_counter()
         order = torch.cat([torch.randperm(n, generator=gen) for _ in range(passes)]).to(device)
         losses = []
-        for i in range(0, len(order), t.batch_size):
+        for step, i in enumerate(range(0, len(order), t.batch_size)):
+            # train the pairs the demonstrations back (step 0 of a later epoch: the previous
+            # epoch's closing pruning holds)
+            if prunes and step % t.prune_every == 0 and (step or epoch == 0):
+                sample = torch.randperm(n, generator=gen)[:t.prune_windows].to(device)
+                prune_unsupported(model, data.train[sample], t.min_support, t.min_confidence)
             batch = data.train[order[i : i + t.batch_size]]
             opt.zero_grad(set_to_none=True)
             s, _ = model(batch)
             loss = -s.mean()
             loss.backward()
             opt.step()
-            tighten_(model, t.alpha)
+            tighten_(model, t.alpha, t.shared_theta)
             model.raise_and_weights(t.beta, t.w_max)
+            model.fix_gates_()
             losses.append(loss.item())
         seconds = time.perf_counter() - t0
-        val_s, val_m = score(model, data.val)
-        _, val_crisp = score(model, data.val, hard=True)
-        neg_s, _ = score(model, data.val_negatives)
-        trivial = trivial_members(model, steps, seed=t.seed + epoch)
-        val_loss = -float(val_s.mean()) if len(val_s) else float("nan")
-        row = {
-            "epoch": epoch,
-            "train_loss": float(np.mean(losses)),
-            "train_score": -float(np.mean(losses)),
-            "val_loss": val_loss,
-            "val_score": -val_loss,
-            "trivial_fraction": float(trivial.mean()),
-            "fidelity": float((np.sign(val_m) == np.sign(val_crisp)).mean())
-            if len(val_m)
-            else float("nan"),
-            "auroc": auroc(val_s, neg_s),
-            "windows_per_s": len(order) / seconds,
-        }
+        if prunes:  # the epoch's model as it would be saved: pruned after its last step
+            sample = torch.randperm(n, generator=gen)[:t.prune_windows].to(device)
+            prune_unsupported(model, data.train[sample], t.min_support, t.min_confidence)
+        row = {"epoch": epoch, "train_loss": float(np.mean(losses)),
+               "train_score": -float(np.mean(losses)),
+               **evaluate(model, data, steps, seed=t.seed + epoch),
+               "windows_per_s": len(order) / seconds}
+        val_loss = row["val_loss"]
         history.append(row)
         if on_epoch is not None:
             on_epoch(row)
-        key = _selection_key(row, t.select, epoch)
-        if _better(key, best["key"]) or best["state"] is None:
+        key = _selection_key(row, t.select, epoch, t.select_accept)
+        if best["state"] is None or _better(key, best["key"]):
             state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
             best = {"key": key, "epoch": epoch, "state": state}
             stale = 0
@@ -252,30 +308,72 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
             stale += 1
         if val_loss < best_loss - 1e-6:
             best_loss, loss_epoch = val_loss, epoch
+        if t.stop == "val_loss":  # the paper's early stop, whatever the selection
+            stale = epoch - loss_epoch
         if stale >= t.patience:
             break
     model.load_state_dict(best["state"])
+    final = {**history[best["epoch"]]}
+    if prunes:  # the figures of the model as saved: pruned on all train windows
+        support = prune_unsupported(model, data.train, t.min_support, t.min_confidence)["support"]
+        final |= evaluate(model, data, steps, seed=t.seed + best["epoch"])
+        final["pruned_fraction"] = float(model.propositional.pruned[:, model.propositional.or_only]
+                                         .float().mean()) if bool(model.propositional.or_only.any()) else 0.0
+        final["median_support"] = float(np.nanmedian(support.cpu().numpy()))
     return {"model": model, "history": history, "best_epoch": best["epoch"],
-            "loss_epoch": loss_epoch}
+            "loss_epoch": loss_epoch, "final": final}
 
 
-def _selection_key(row: dict, select: str, epoch: int) -> tuple[float, float]:
-    """(primary, tie-break) of an epoch; the larger is kept. ``val_auroc``: AUROC, ties broken
+def evaluate(model: ScoringLogicNetwork, data: Data, steps: int, seed: int) -> dict:
+    """The per-epoch figures on val: soft and crisp scores, the negatives' AUROC, the trivial
+    members' share and the crisp-vs-soft sign agreement (members and ensemble)."""
+    val_s, val_m = score(model, data.val)
+    val_c, val_crisp = score(model, data.val, hard=True)
+    neg_s, _ = score(model, data.val_negatives)
+    trivial = trivial_members(model, steps, seed=seed)
+    val_loss = -float(val_s.mean()) if len(val_s) else float("nan")
+    nan = float("nan")
+    return {
+        "val_loss": val_loss,
+        "val_score": -val_loss,
+        "val_accept": float((val_s > 0).mean()) if len(val_s) else nan,
+        "trivial_fraction": float(trivial.mean()),
+        "fidelity": float((np.sign(val_m) == np.sign(val_crisp)).mean()) if len(val_m) else nan,
+        "ensemble_fidelity": float((np.sign(val_s) == np.sign(val_c)).mean())
+        if len(val_s) else nan,
+        "auroc": auroc(val_s, neg_s),
+    }
+
+
+def _selection_key(row: dict, select: str, epoch: int, accept_floor: float = 0.95
+                   ) -> tuple[float, ...]:
+    """The epoch's key; the larger is kept (lexicographic). ``val_auroc``: AUROC, ties broken
     by the val score. AUROC saturates, and the earliest of the tied epochs is one whose
     members are negative on every demonstration, i.e. ⊥ rules (docs/tuning.md,
-    "training.select"). ``val_loss``: −loss.
-    Without negatives (AUROC undefined) or val windows, the val score, else the epoch."""
+    "training.select"). ``val_loss``: −loss. ``accept_auroc``: the share of val
+    demonstrations accepted up to ``accept_floor`` first (every epoch that accepts that many
+    ties), then AUROC, then the val score: the most discriminating rules that still accept
+    the demonstrations. Without negatives (AUROC undefined) or val windows, the val score,
+    else the epoch."""
     val = row["val_score"] if np.isfinite(row["val_score"]) else -float("inf")
+    auc = row["auroc"] if np.isfinite(row["auroc"]) else val
+    if select == "accept_auroc":
+        acc = row.get("val_accept", float("nan"))
+        acc = min(acc, accept_floor) if np.isfinite(acc) else -float("inf")
+        return acc, auc, val
     primary = row["auroc"] if select == "val_auroc" else val
     if not np.isfinite(primary):
         primary = val if np.isfinite(val) else float(epoch)
     return primary, val
 
 
-def _better(key: tuple[float, float], than: tuple[float, float], tol: float = 1e-6) -> bool:
-    if key[0] > than[0] + tol:
-        return True
-    return abs(key[0] - than[0]) <= tol and key[1] > than[1] + tol
+def _better(key: tuple[float, ...], than: tuple[float, ...], tol: float = 1e-6) -> bool:
+    for a, b in zip(key, than, strict=True):
+        if a > b + tol:
+            return True
+        if a < b - tol:
+            return False
+    return False
 
 
 def _curves_png(history: list[dict], path: Path, title: str) -> None:
@@ -340,6 +438,11 @@ def run(
         "sign_init": t.sign_init,
         "crisp_off": t.crisp_off,
         "crisp_and": t.crisp_and,
+        "pairs": t.pairs,
+        "shared_theta": t.shared_theta,
+        "aggregate_ops": t.aggregate_ops,
+        "gates": t.gates,
+        "min_support": t.min_support,
         "min_epoch_windows": t.min_epoch_windows,
         "max_epochs": t.max_epochs,
         "predicates": ",".join(data.names),
@@ -380,7 +483,7 @@ def run(
         model, history = result["model"], result["history"]
         ckpt = models_dir / scenario_type / "ensemble.pt"
         save_checkpoint(ckpt, model, cfg, scenario_type, data.names, run_id)
-        best = history[result["best_epoch"]]
+        best = result["final"]  # the selected epoch's figures, after pruning where it prunes
         metrics = {
             "scenario_type": scenario_type,
             "mlflow_run_id": run_id,
@@ -393,6 +496,9 @@ def run(
             "auroc": best["auroc"],
             "trivial_fraction": best["trivial_fraction"],
             "fidelity": best["fidelity"],
+            "ensemble_fidelity": best["ensemble_fidelity"],
+            "val_accept": best["val_accept"],
+            "pruned_fraction": best.get("pruned_fraction", 0.0),
             "train_windows": len(data.train),
             "val_windows": len(data.val),
             "pooled": pooling_reason(cfg, data_dir, scenario_type),

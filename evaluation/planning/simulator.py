@@ -29,6 +29,7 @@ from evaluation.planning.agents import _ReactiveAgents, _slice_tracks
 from evaluation.planning.bicycle import bicycle_step, steer_of_yaw_rate
 from evaluation.planning.proposals import EgoState, at_proposals, pdm_proposals
 from evaluation.planning.tracker import control_step
+from features.catalogue import SIGNAL_INDEX
 from features.signals import AgentTracks, Plans, Scene, signals_for
 
 
@@ -69,6 +70,30 @@ class SimConfig:
     lateral_offsets_m: tuple[float, ...] = (-1.0, 0.0, 1.0)
     at_accels_mps2: tuple[float, ...] = (-4.0, -2.0, -1.0, 0.0, 1.0)
     at_durations_s: tuple[float, ...] = (1.0, 2.0, 4.0)
+    tie_break: str = "random"  # random | progress | first (`pick`)
+    tie_tol: float = 1e-3
+    seed: int = 0
+
+
+PROGRESS = SIGNAL_INDEX["progress"]
+
+
+def pick(scores: np.ndarray, signals: np.ndarray, rule: str, tol: float,
+         rng: np.random.Generator) -> int:
+    """The candidate the planner takes: the best score; candidates within ``tol`` of it are
+    tied and ``rule`` decides among them (docs/method.md §6): ``random`` (seeded, uniform:
+    the scorer's rules only, no preference of the planner), ``progress`` (the most distance
+    driven over the plan: a rule outside the learned ones, an ablation) or ``first`` (the
+    lowest candidate index: the slowest PDM proposal)."""
+    s = np.nan_to_num(np.asarray(scores, dtype=np.float64), nan=-np.inf)
+    tied = np.flatnonzero(s >= s.max() - tol) if np.isfinite(s.max()) else np.arange(len(s))
+    if len(tied) == 1 or rule == "first":
+        return int(tied[0])
+    if rule == "random":
+        return int(rng.choice(tied))
+    if rule == "progress":
+        return int(tied[np.argmax(signals[tied, -1, PROGRESS])])
+    raise ValueError(f"tie_break {rule!r}: expected random, progress or first")
 
 
 def simulate(
@@ -90,6 +115,7 @@ def simulate(
     agents = _ReactiveAgents(scene.agents, dt) if cfg.reactive else None
     timing = {"proposals": 0.0, "signals": 0.0, "scoring": 0.0, "simulation": 0.0}
     chosen: list[int] = []
+    rng = np.random.default_rng(cfg.seed)
     plan: Plans | None = None
     plan_start = 0
     for k in range(k_total):
@@ -105,7 +131,7 @@ def simulate(
             t2 = time.perf_counter()
             scores = np.asarray(scorer.score(signals), dtype=np.float64)
             t3 = time.perf_counter()
-            best = int(np.argmax(np.nan_to_num(scores, nan=-np.inf)))
+            best = pick(scores, signals, cfg.tie_break, cfg.tie_tol, rng)
             chosen.append(best)
             plan = Plans(*(getattr(plans, f)[best] for f in ("x", "y", "heading", "speed",
                                                               "accel")))

@@ -158,7 +158,12 @@ def _member_formula(
     else:
         off_a = off_b = [False] * len(is_and)
     clusters = []
+    pruned = prop.pruned[m].tolist() if hasattr(prop, "pruned") else [False] * len(is_and)
+    if any(pruned) and not bool((model.aggregate.gate[m, :, 0] >= model.aggregate.gate[m, :, 1]).all()):
+        raise ValueError(f"member {m}: pruned pairs (⊤) need an all-∧ aggregation")
     for c, (j, k) in enumerate(zip(prop.j.tolist(), prop.k.tolist(), strict=True)):
+        if pruned[c]:  # ⊤ in an ∧: dropped
+            continue
         a = negate(atoms[j]) if sign[c][0] < 0 else atoms[j]
         b = negate(atoms[k]) if sign[c][1] < 0 else atoms[k]
         if off_a[c]:  # the pair reads b ∨ ¬b (a tautology: the CNF drops it)
@@ -166,6 +171,8 @@ def _member_formula(
         elif off_b[c]:
             b = negate(a)
         clusters.append(_nary("and" if is_and[c] else "or", [a, b]))
+    if any(pruned):  # all ∧: the tree flattens to one ∧ of the kept pairs
+        return _nary("and", clusters)
     return _aggregate(clusters, model.aggregate.gate[m], model.aggregate.mode)
 
 

@@ -185,6 +185,14 @@ class PredicateLayer(nn.Module):
         return len(self.names)
 
     @property
+    def num_actions(self) -> int | None:
+        """How many actions the layer has when they all come before the conditions (the
+        catalogue order), else None (the driving pair space needs actions first)."""
+        kinds = [p.kind for p in self.predicates]
+        n = kinds.count("action")
+        return n if all(k == "action" for k in kinds[:n]) else None
+
+    @property
     def theta(self) -> Tensor:
         """θ clamped to its ranges, ``[Θ]`` or ``[M, Θ]``."""
         return torch.minimum(torch.maximum(self.theta_raw, self.theta_lo), self.theta_hi)

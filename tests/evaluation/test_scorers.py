@@ -24,10 +24,15 @@ def test_crisp_scorer_equals_the_extracted_rules(tmp_path: Path) -> None:
     cfg = load_config(ROOT / "params.yaml", {"training.members": 3})
     torch.manual_seed(0)
     model = build_model(cfg, NAMES)
+    with torch.no_grad():  # most pairs pruned (⊤): the ∧ of the rest varies between candidates
+        prop = model.propositional
+        prop.pruned.copy_(torch.rand(prop.pruned.shape, generator=torch.Generator().manual_seed(1))
+                          < 0.8)
     save_checkpoint(tmp_path / "ensemble.pt", model, cfg, "stopping", NAMES, None)
     rng = np.random.default_rng(0)
-    signals = rng.normal(0.0, 3.0, (9, 80, len(SIGNAL_NAMES))).astype(np.float32)
+    signals = rng.normal(0.0, 1.0, (9, 80, len(SIGNAL_NAMES))).astype(np.float32)
     crisp = CrispScorer(tmp_path).score(signals)
+    assert crisp.std() > 1e-3  # the candidates differ: a real comparison
     assert crisp.shape == (9,) and crisp.dtype == np.float32
     # the same formula through the rule extraction (each member's own predicate values)
     with torch.no_grad():
@@ -37,7 +42,8 @@ def test_crisp_scorer_equals_the_extracted_rules(tmp_path: Path) -> None:
                                                for i, n in enumerate(NAMES)})
             for m in range(3)])  # [M, N]
         expected = model.ensemble(torch.from_numpy(members).T[None].float(), 1.0, True)[0]
-    np.testing.assert_array_equal(crisp, expected.numpy())
+    # the same formula; torch and onnxruntime compute the predicates to the last bit apart
+    np.testing.assert_allclose(crisp, expected.numpy(), rtol=0, atol=1e-6)
     # with the type's scorer.onnx, the crisp scorer runs its predicates + the crisp logic graph
     # in onnxruntime: the same formula up to the predicates' export parity (≤ 1e−5)
     from export import onnx as onnx_export

@@ -283,3 +283,41 @@ def test_a_model_beyond_the_written_graphs_exports_through_torch(tmp_path: Path)
     assert proto.producer_name == "pytorch"  # the torch.export path, not the written graphs
     assert [o.name for o in proto.graph.output] == ["score", "member_scores"]
     assert {p.key for p in proto.metadata_props} >= {"signal_names", "window_steps", "members"}
+
+
+@pytest.mark.parametrize("gates", ["soft", "straight"])
+def test_the_deployed_graphs_of_a_driving_network_with_pruned_pairs(tmp_path: Path,
+                                                                    gates: str) -> None:
+    """The driving configuration (action pairs only, ∨ action–condition pairs, ∧-fixed
+    aggregation, pruned pairs read as 1, straight-through gates, one θ for all members):
+    scorer.onnx is the soft network and the crisp graph the hard one."""
+    from export.crisp import crisp_scorer
+    from export.onnx import _export_scorer, _LogicGraph, session
+    from features.predicates.layer import PredicateLayer
+
+    names = ["InDrivable", "SafeTTC", "Comfortable", "Stop", "TrafficLightRed", "LeadClose",
+             "EgoFast"]
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=3)
+    net = ScoringLogicNetwork(layer, members=3, temporal_layers=2, hardness=30.0, seed=2,
+                              pairs="driving", aggregate_ops="and", gates=gates).eval()
+    gen = torch.Generator().manual_seed(6)
+    with torch.no_grad():
+        for t in net.temporal:
+            t.gate.copy_(3 * torch.randn(t.gate.shape, generator=gen))
+        net.propositional.neg.copy_(torch.randn(net.propositional.neg.shape, generator=gen))
+        net.propositional.gate.copy_(3 * torch.randn(net.propositional.gate.shape, generator=gen))
+        net.propositional.pruned.copy_(torch.rand(net.propositional.pruned.shape,
+                                                  generator=gen) < 0.85)
+    net.fix_gates_()
+    assert _LogicGraph.applies(net) and net.propositional.pruned.any()
+    x = np.random.default_rng(7).normal(0, 1, (9, 80, len(SIGNAL_NAMES))).astype(np.float32)
+    _export_scorer(net, torch.from_numpy(x[:3]), tmp_path / "scorer.onnx",
+                   tmp_path / "predicates.onnx")
+    crisp = session(crisp_scorer(net, 80, len(SIGNAL_NAMES)).SerializeToString())
+    for graph, hard in ((session(tmp_path / "scorer.onnx"), False), (crisp, True)):
+        got, got_m = graph.run(["score", "member_scores"], {"signals": x})
+        with torch.no_grad():
+            want, want_m = net(torch.from_numpy(x), hard=hard)
+        assert want_m.std() > 0.01
+        assert np.abs(got - want.numpy()).max() <= 1e-5
+        assert np.abs(got_m - want_m.numpy()).max() <= 1e-5

@@ -159,7 +159,8 @@ def test_min_epoch_windows_gives_small_types_whole_extra_passes(monkeypatch) -> 
 
     steps = []
     real = train_mod.tighten_
-    monkeypatch.setattr(train_mod, "tighten_", lambda m, a: (steps.append(1), real(m, a)))
+    monkeypatch.setattr(train_mod, "tighten_",
+                        lambda m, a, *rest: (steps.append(1), real(m, a, *rest)))
     demos = _demos(56, 2)
     data = Data(demos[:40], demos[40:], _negatives(demos[40:]), NAMES)
     for windows, want in ((0, 3), (40, 3), (41, 5), (100, 8)):  # batch 16: ⌈passes·40 / 16⌉

@@ -1,0 +1,204 @@
+"""The driving-rule network (docs/method.md §3–§5): the action pair space, ∨-only
+action–condition pairs, fixed ∧ aggregation, straight-through gates, pruned pairs and shared
+θ; every configuration's rules are still the hard network bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from torch import nn
+
+from export import rules as R
+from training.sln import (
+    AND_LOGITS,
+    OR_LOGITS,
+    ScoringLogicNetwork,
+    gate_weights,
+    literal_weights,
+    num_clusters,
+    pair_indices,
+)
+
+ACTIONS = ["A0", "A1", "A2"]
+CONDITIONS = ["C0", "C1", "C2"]
+KINDS = {**{a: "action" for a in ACTIONS}, **{c: "condition" for c in CONDITIONS}}
+
+
+class PassThrough(nn.Module):
+    """Stand-in predicate layer: the inputs are the predicate values, actions first."""
+
+    def __init__(self, names: list[str], members: int, actions: int | None) -> None:
+        super().__init__()
+        self.names = tuple(names)
+        self.num_predicates, self.members, self.num_actions = len(names), members, actions
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # [B, T, P] → [M, B, T, P]
+        return x.expand(self.members, *x.shape)
+
+
+def _driving(seed: int, members: int = 3, gates: str = "straight", layers: int = 2,
+             mode: str = "tree") -> ScoringLogicNetwork:
+    net = ScoringLogicNetwork(
+        PassThrough(ACTIONS + CONDITIONS, members, len(ACTIONS)), members=members,
+        temporal_layers=layers, aggregation=mode, seed=seed, pairs="driving",
+        aggregate_ops="and", gates=gates)
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for t in net.temporal:
+            t.gate.copy_(2 * torch.randn(t.gate.shape, generator=gen))
+        net.propositional.neg.copy_(2 * torch.randn(net.propositional.neg.shape, generator=gen))
+        net.propositional.gate.copy_(2 * torch.randn(net.propositional.gate.shape, generator=gen))
+    net.fix_gates_()
+    return net
+
+
+def test_the_driving_pair_space_has_no_condition_pair() -> None:
+    j, k = pair_indices(6, actions=3)
+    assert all(a < 3 for a in j.tolist())  # every pair holds an action
+    assert len(j) == num_clusters(6, 3) == 3 + 3 * 3
+    assert len(pair_indices(6)[0]) == num_clusters(6) == 15
+    with pytest.raises(ValueError, match="actions"):
+        ScoringLogicNetwork(PassThrough(ACTIONS + CONDITIONS, 1, None), members=1,
+                            pairs="driving")
+
+
+def test_action_condition_pairs_stay_or_and_the_aggregation_stays_and() -> None:
+    net = _driving(0)
+    prop = net.propositional
+    with torch.no_grad():  # an optimiser step moves every logit; the fix puts them back
+        for layer in (prop, net.aggregate, net.ensemble):
+            layer.gate.add_(torch.randn(layer.gate.shape))
+    net.raise_and_weights(beta=1.0, w_max=2.0)  # the β step leaves fixed gates alone
+    net.fix_gates_()
+    assert torch.equal(prop.gate[:, prop.or_only],
+                       torch.tensor(OR_LOGITS).expand_as(prop.gate[:, prop.or_only]))
+    assert not bool(prop.reads_and()[:, prop.or_only].any())
+    for layer in (net.aggregate, net.ensemble):
+        assert torch.equal(layer.gate, torch.tensor(AND_LOGITS).expand_as(layer.gate))
+    assert prop.or_only.tolist() == [k >= 3 for k in prop.k.tolist()]
+
+
+def test_straight_gates_select_forward_and_pass_gradients() -> None:
+    logits = torch.tensor([[0.3, -0.2, 0.1], [-1.0, 2.0, 0.0]], requires_grad=True)
+    w = gate_weights(logits, straight=True)
+    assert torch.equal(w.detach(), torch.tensor([[1.0, 0, 0], [0, 1.0, 0]]))
+    (w * torch.tensor([1.0, 2.0, 3.0])).sum().backward()
+    assert logits.grad is not None and logits.grad.abs().sum() > 0  # the softmax's gradient
+    v = torch.tensor([0.4, -2.0, 0.01], requires_grad=True)
+    s = literal_weights(v, straight=True)
+    assert torch.equal(s.detach(), torch.tensor([1.0, -1.0, 1.0]))
+    s.sum().backward()
+    assert torch.allclose(v.grad, 1 - torch.tanh(v.detach()) ** 2)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_straight_soft_network_has_the_signs_of_its_rules(seed: int) -> None:
+    """With straight gates the soft network reads the gates as the rules do; only the soft
+    min/max remain, so at h = 40 soft and crisp scores differ by little."""
+    net = _driving(seed % 1000)
+    net.hardness = 40.0
+    x = torch.rand(32, 7, 6, generator=torch.Generator().manual_seed(seed)) * 2 - 1
+    with torch.no_grad():
+        soft, _ = net(x)
+        hard, _ = net(x, hard=True)
+    assert (soft - hard).abs().max() < 0.1
+
+
+@torch.no_grad()
+@pytest.mark.parametrize("gates", ["soft", "straight"])
+def test_rules_equal_the_hard_network_with_pruned_pairs(gates: str) -> None:
+    gen = torch.Generator().manual_seed(1)
+    for seed in range(6):
+        net = _driving(seed, gates=gates, layers=1 + seed % 3,
+                       mode="tree" if seed % 2 else "chain")
+        prop = net.propositional
+        prop.pruned.copy_(torch.rand(prop.pruned.shape, generator=gen) < 0.5)
+        x = torch.rand(16, 9, 6, generator=gen) * 2 - 1
+        values = {n: x[..., i].numpy() for i, n in enumerate(ACTIONS + CONDITIONS)}
+        score, members = net(x, hard=True)
+        for m in range(net.members):
+            assert np.array_equal(R.robustness(R.extract(net, m), values), members[:, m].numpy())
+        assert np.array_equal(R.robustness(R.extract(net), values), score.numpy())
+        atoms = torch.rand(net.members, 16, 6, generator=gen) * 2 - 1  # a pruned pair is ⊤
+        for hard in (False, True):
+            c = prop(atoms, net.hardness, hard)  # [M, B, C]
+            assert bool((c.transpose(1, 2)[prop.pruned] == 1).all())
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_every_pair_clause_of_a_driving_member_holds_an_action(seed: int) -> None:
+    """The member formula is an ∧ of its pairs: each one, as a clause, has an action literal
+    (action–condition pairs are ∨; action–action pairs have only actions)."""
+    net = _driving(seed % 1000, gates="soft")
+    for m in range(net.members):
+        f = R.extract(net, m)
+        pairs = f["args"] if f["op"] == "and" else [f]
+        for pair in pairs:
+            leaves = pair["args"] if pair["op"] in ("and", "or") else [pair]
+            names = {_name(x) for x in leaves}
+            assert names & set(ACTIONS), R.render(pair)
+
+
+def _name(node: dict) -> str:
+    while node["op"] != "pred":
+        node = node["args"][0]
+    return node["name"]
+
+
+def test_pruning_keeps_the_rules_the_demonstrations_test_and_hold() -> None:
+    from training.train import prune_unsupported
+
+    net = _driving(3, members=2)
+    prop = net.propositional
+    with torch.no_grad():  # identity temporal ops: atoms are the values at t = 0
+        for t in net.temporal:
+            t.gate.copy_(torch.tensor([0.0, 0.0, 5.0]).expand_as(t.gate))
+        prop.neg.fill_(1.0)  # every literal positive: pairs read a ∨ c
+    x = torch.zeros(100, 4, 6)
+    x[..., 0] = 0.5  # A0 holds everywhere
+    x[..., 1] = -0.5  # A1 never
+    x[..., 2] = torch.where(torch.arange(100) < 50, 0.5, -0.5)[:, None]  # A2 half the time
+    x[..., 3] = -0.5  # C0 false everywhere: "¬C0 → a" applies everywhere
+    x[..., 4] = 0.5  # C1 true everywhere: "¬C1 → a" never applies
+    x[..., 5] = torch.where(torch.arange(100) < 99, -0.5, 0.5)[:, None]  # C2: 99 % false
+    stats = prune_unsupported(net, x, min_support=0.05, min_confidence=0.9)
+    pairs = list(zip(prop.j.tolist(), prop.k.tolist(), strict=True))
+    pruned = prop.pruned[0].tolist()
+    for c, (j, k) in enumerate(pairs):
+        name = f"{(ACTIONS + CONDITIONS)[j]}|{(ACTIONS + CONDITIONS)[k]}"
+        if k == 4:  # the condition literal C1 is never false: no support
+            assert pruned[c] and stats["support"][0, c] == 0, name
+        elif k >= 3 and j == 0:  # A0 ∨ c: holds everywhere, supported where c is false
+            assert not pruned[c], name
+        elif (j, k) in ((1, 3), (1, 5)):  # A1 ∨ C0 fails everywhere; A1 ∨ C2 on 99 %
+            assert pruned[c], name
+    assert torch.isnan(stats["support"][0, ~prop.or_only]).all()
+    assert not prop.pruned.all(1).any()  # a member keeps a pair
+    net.aggregate_ops = "gated"
+    with pytest.raises(ValueError, match="aggregate_ops"):
+        prune_unsupported(net, x, 0.05)
+
+
+def test_shared_theta_keeps_one_theta_per_predicate() -> None:
+    from common.config import load_config
+    from features.catalogue import SIGNAL_NAMES
+    from features.predicates.layer import PredicateLayer
+    from training.train import tighten_
+
+    layer = PredicateLayer(["SafeTTC", "Comfortable", "LeadClose"], SIGNAL_NAMES, members=3,
+                           jitter=0.05, seed=2)
+    net = ScoringLogicNetwork(layer, members=3, pairs="driving", aggregate_ops="and")
+    assert layer.num_actions == 2
+    x = torch.randn(4, 80, len(SIGNAL_NAMES))
+    net(x)[0].sum().neg().backward()
+    tighten_(net, 0.01, shared=True)
+    theta = layer.theta_raw.detach()
+    assert torch.equal(theta, theta[:1].expand_as(theta))
+    assert all(v == [None] * 3 for v in R.member_atoms(net, list(layer.names)))
+    cfg = load_config(overrides=["training.shared_theta=true"])
+    assert cfg.training.shared_theta
