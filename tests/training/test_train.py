@@ -144,7 +144,8 @@ def test_selection_breaks_auroc_ties_by_val_score_and_the_stop_follows_the_selec
     # separable negatives: AUROC 1 at every epoch, so the val score picks among them
     demos = _demos(96, 1)
     data = Data(demos[:64], demos[64:], _negatives(demos[64:]), NAMES)
-    out = train(_cfg(**{"training.patience": 2, "training.max_epochs": 12}), data,
+    out = train(_cfg(**{"training.patience": 2, "training.max_epochs": 12,
+                        "training.select": "val_auroc", "training.stop": "selected"}), data,
                 torch.device("cpu"))
     hist = out["history"]
     top = max(h["auroc"] for h in hist)
@@ -152,6 +153,31 @@ def test_selection_breaks_auroc_ties_by_val_score_and_the_stop_follows_the_selec
     assert len(tied) > 1 and hist[out["best_epoch"]]["val_score"] == max(tied)
     # early stop: `patience` epochs without a better selected epoch, whatever the val loss did
     assert len(hist) == 12 or len(hist) == out["best_epoch"] + 1 + 2
+
+
+def test_accept_auroc_keeps_the_most_discriminating_epoch_that_accepts_enough() -> None:
+    from training.train import _better, _selection_key
+
+    def row(acc, a, v):
+        return {"val_accept": acc, "auroc": a, "val_score": v}
+
+    key = lambda r: _selection_key(r, "accept_auroc", 0, 0.95)  # noqa: E731
+    assert _better(key(row(0.96, 0.90, 0.1)), key(row(0.99, 0.80, 0.5)))  # both accept 95 %
+    assert _better(key(row(0.97, 0.80, 0.1)), key(row(0.90, 0.99, 0.5)))  # one does not
+    assert _better(key(row(0.90, 0.50, 0.1)), key(row(0.80, 0.99, 0.5)))  # neither: accept
+    assert not _better(key(row(0.96, 0.90, 0.1)), key(row(0.97, 0.90, 0.1)))  # equal: no
+
+
+def test_the_val_loss_stop_counts_epochs_since_the_best_val_loss() -> None:
+    demos = _demos(96, 1)
+    data = Data(demos[:64], demos[64:], _negatives(demos[64:]), NAMES)
+    out = train(_cfg(**{"training.patience": 2, "training.max_epochs": 12,
+                        "training.stop": "val_loss"}), data, torch.device("cpu"))
+    hist = out["history"]
+    best = int(np.argmin([h["val_loss"] for h in hist]))
+    assert out["loss_epoch"] == best
+    assert len(hist) == 12 or len(hist) == best + 1 + 2
+    assert out["final"]["val_accept"] is not None and "pruned_fraction" in out["final"]
 
 
 def test_min_epoch_windows_gives_small_types_whole_extra_passes(monkeypatch) -> None:
