@@ -323,6 +323,7 @@ stages:
     deps:
       - reports/eval_summary.json
       - reports/eval_scenarios.json
+      - data/predicates
       - models
       - common/atomic.py
       - common/fingerprint.py
@@ -335,6 +336,7 @@ stages:
       - etl/nuplan/map_arrays.py
       - etl/nuplan/maps.py
       - etl/nuplan/schema.py
+      - etl/synth/actors.py
       - evaluation/baselines/critic.py
       - evaluation/baselines/expert_rules.py
       - evaluation/metrics/__init__.py
@@ -353,6 +355,7 @@ stages:
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
+      - evaluation/real_data.py
       - evaluation/records.py
       - evaluation/report.py
       - evaluation/runs.py
@@ -361,6 +364,7 @@ stages:
       - evaluation/stage.py
       - evaluation/statistics.py
       - evaluation/summary.py
+      - evaluation/table1.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -399,6 +403,7 @@ stages:
       - features/signals/ego.py
       - features/signals/road.py
       - features/signals/scene.py
+      - training/auroc.py
       - training/checkpoint.py
       - training/sln.py
     params:

@@ -5,8 +5,9 @@ ER's accepted ones it accepts too, the share of re-plans whose best score is tie
 ``evaluation.tie_tol``, and the share whose best is candidate 0 (`evaluation.ranking`).
 Targets (issue 22): SLN accepts ≥ 50 % of what ER accepts and is tied on ≤ 10 % of re-plans.
 
-    .venv/bin/python benchmarks/diag_ranking.py [--params params.yaml [--params profiles/decisive/params.yaml]]
-        [--per-type N] [--split val] [--scorers sln,crisp,er,nc] [--json out.json]
+    .venv/bin/python benchmarks/diag_ranking.py
+        [--params params.yaml [--params profiles/decisive/params.yaml]] [--per-type N]
+        [--split val] [--scorers sln,crisp,er,nc] [--json out.json]
 
 ``--split val`` (with the default profile's seeded pick) is the one to tune on; the decisive
 list is test scenarios.
@@ -71,8 +72,8 @@ def main() -> None:
         print(f"{typ:<12} {k:<6} {cells}  {v['replans']:>7}")
     sln = table.get(("all", "sln"))
     if sln:
-        print(f"\nSLN accepts {sln['accept_of_er']:.1%} of ER's accepted proposals (target ≥ 50 %), "
-              f"tied on {sln['tied']:.1%} of re-plans (target ≤ 10 %)")
+        print(f"\nSLN accepts {sln['accept_of_er']:.1%} of ER's accepted proposals "
+              f"(target ≥ 50 %), tied on {sln['tied']:.1%} of re-plans (target ≤ 10 %)")
     if args.json:
         args.json.write_text(json.dumps({f"{t}/{k}": v for (t, k), v in table.items()},
                                         indent=1))

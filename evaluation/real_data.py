@@ -39,7 +39,9 @@ from evaluation.metrics.definitions import (
     MIN_LON_ACCEL_MPS2,
 )
 from evaluation.report import _Doc, _fmt, _iv
-from features.catalogue import SIGNAL_INDEX, SIGNALS
+from evaluation.windows import CAP, STOPPED_MPS, human_values, load, sample
+from evaluation.windows import dataset_of as _dataset
+from features.catalogue import SIGNAL_INDEX
 
 # FLoRA paper, Table I: the Comfortable θ it learned on nuPlan (m/s²)
 PAPER_COMFORT_MPS2 = {"forward": 1.1, "backward": 1.045, "left": 0.9, "right": 0.95}
@@ -63,8 +65,6 @@ NUPLAN_BOUNDS = {"Comfortable.forward": MAX_LON_ACCEL_MPS2,
                  "SafeTTC.ttc": LEAST_MIN_TTC_S}
 QUANTILES = (1, 10, 50, 90, 99)  # %
 SOURCES = ("av2", "nuscenes", "commonroad")
-CAP = {s.name: s.cap for s in SIGNALS}
-STOPPED_MPS = 1.0  # a window "stops" where its slowest speed is below the top of Stop's θ range
 MAX_WINDOWS = 3000  # per type and window set
 MAX_EXPLAINED = 300  # rejected demonstrations explained per type
 BATCH = 128  # windows per ONNX run: 512 costs ~0.3 GB of arena for ~no speed
@@ -101,30 +101,6 @@ def kind_of(log_name: str) -> str:
 
 
 # ---------------------------------------------------------------- 1. Table I from humans
-
-def human_values(signals: np.ndarray) -> dict[str, np.ndarray]:
-    """Per θ, the values of its quantity in windows [W, T, S] (float64, 1-D): every step's
-    positive forward / braking / left / right acceleration, time headway where a lead exists
-    (below its cap), speed over the limit where the lane's limit is known, TTC where finite
-    (below its cap); and per window that stops (slowest |speed| < STOPPED_MPS) that slowest
-    |speed| (tracked cars' speeds go negative where their heading flips).
-
-    An unknown limit reads as exactly the speed_limit channel's cap (30 m/s, features/signals/
-    road.py), a value no posted limit has, so a step's limit is known where it is not the cap."""
-    def ch(name: str) -> np.ndarray:
-        return signals[..., SIGNAL_INDEX[name]].astype(np.float64)
-
-    lon, lat = ch("accel_lon"), ch("accel_lat")
-    headway, ttc = ch("time_headway"), ch("ttc")
-    known = signals[..., SIGNAL_INDEX["speed_limit"]] != np.float32(CAP["speed_limit"])
-    slowest = np.abs(ch("speed")).min(axis=-1) if signals.size else np.zeros(0)
-    return {"Comfortable.forward": lon[lon > 0], "Comfortable.backward": -lon[lon < 0],
-            "Comfortable.left": lat[lat > 0], "Comfortable.right": -lat[lat < 0],
-            "FollowDistance.headway": headway[headway < CAP["time_headway"]],
-            "SpeedLimit.tolerance": ch("speed_over_limit")[known],
-            "SafeTTC.ttc": ttc[ttc < CAP["ttc"]],
-            "Stop.speed": slowest[slowest < STOPPED_MPS]}
-
 
 def quantiles(values: np.ndarray) -> dict:
     """{"n", "p1", "p10", "p50", "p90", "p99"} (numpy's linear quantiles); None where empty."""
@@ -164,13 +140,6 @@ def acceptance(pos: np.ndarray, neg: np.ndarray | None) -> dict:
             "auroc": None if math.isnan(au) else au}
 
 
-def sample(n: int, cap: int, seed: int) -> np.ndarray:
-    """Indices of at most ``cap`` of ``n`` windows: a seeded uniform draw, in window order."""
-    if n <= cap:
-        return np.arange(n)
-    return np.sort(np.random.default_rng(seed).choice(n, cap, replace=False))
-
-
 def score_batches(scorer, x: np.ndarray, batch: int = BATCH) -> np.ndarray:
     """The scorer's scores of windows [W, T, S] in batches of ``batch``."""
     if not len(x):
@@ -188,43 +157,6 @@ def top_violations(scorer, x: np.ndarray, k: int = TOP_RULES, batch: int = BATCH
             counts.update({v.rule for v in why})
     ranked = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))[:k]
     return [{"rule": r, "count": n} for r, n in ranked]
-
-
-def _dataset(root: Path, typ: str):
-    """The pyarrow dataset of one type's windows under ``root``, or None where it has none."""
-    import pyarrow.dataset as ds
-
-    folder = Path(root) / f"scenario_type={typ}"
-    return ds.dataset(folder, format="parquet") if folder.is_dir() else None
-
-
-def load(root: Path, typ: str, split: str | None, cap: int, seed: int,
-         ids: set[str] | None = None):
-    """(signals [W, T, S], metadata, available) of at most ``cap`` of one type's windows (of
-    ``split``; with ``ids``, only those whose window_id is in it), a seeded draw in the order
-    of `features.tensors.read_windows` (window_id, then perturbation); None where none.
-
-    The metadata is read first and the signals only of the rows drawn: a type's windows with
-    their negatives are gigabytes, a draw of them is not."""
-    import polars as pl
-    import pyarrow as pa
-
-    dataset = _dataset(root, typ)
-    if dataset is None:
-        return None
-    names = [n for n in dataset.schema.names if n != "signals"]
-    meta = pl.from_arrow(dataset.to_table(columns=names)).with_row_index("_row")
-    if split is not None:
-        meta = meta.filter(pl.col("split") == split)
-    if ids is not None:
-        meta = meta.filter(pl.col("window_id").is_in(sorted(ids)))
-    if meta.is_empty():
-        return None
-    meta = meta.sort([c for c in ("window_id", "perturbation") if c in names])
-    available = len(meta)
-    meta = meta[sample(available, cap, seed)]
-    col = dataset.take(pa.array(meta["_row"].to_numpy()), columns=["signals"])["signals"]
-    return col.combine_chunks().to_numpy_ndarray(), meta.drop("_row"), available
 
 
 def human_pass(root: Path, typ: str, batch: int = 4 * BATCH):

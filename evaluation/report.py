@@ -427,6 +427,50 @@ def _thetas(doc: _Doc, cfg: FloraConfig) -> None:
     rows = [[k, meta[k][0], meta[k][1], f"[{_fmt(meta[k][2][0], 2)}, {_fmt(meta[k][2][1], 2)}]"]
             + [per_type[t].get(k) for t in types] for k in sorted(meta)]
     doc.table(["θ", "unit", "init", "range", *types], rows)
+    _thetas_against_the_generator(doc, cfg, per_type)
+
+
+def _thetas_against_the_generator(doc: _Doc, cfg: FloraConfig,
+                                  learned: dict[str, dict[str, float]]) -> None:
+    """The θ whose truth the synthetic generator knows, beside its experts' range and the
+    quantiles of the demonstrations' train windows (`evaluation.table1`)."""
+    from evaluation import table1
+
+    values, limits = table1.demonstration_values(cfg.path("predicates"), list(learned))
+    if not values:
+        doc.para(f"No train windows under {cfg.path('predicates').name}: the comparison with "
+                 "the generator's experts is in the default pipeline's report.")
+        return
+    found = table1.rows(learned, values, limits)
+    doc.heading("Learned θ against the synthetic experts (where the truth is known)")
+    doc.para("The generator's range: what `etl.synth.actors.sample_driver` draws for the "
+             "demonstrator (asked of it, 20,000 draws). Quantiles: of the quantity over the "
+             "demonstrations' train windows (≤ 2,000 a type; the 5 % / 1 % tail where the "
+             "predicate holds above θ). ✓: the learned θ lies in the generator's range or within "
+             f"{table1.AGREE_WITHIN:.0%} of the 95 % (5 %) quantile.")
+    types = [t for t in learned if any(t in r["learned"] for r in found)]
+    head = ["θ", "the expert's", "generator range", "demonstrations p50 / p90 (p10) / p99 (p1)",
+            *types]
+    body = []
+    for r in found:
+        g = r["generator"]
+        q = r["quantiles"]
+        tail = ("p90", "p99") if r["sense"] == "≤" else ("p10", "p1")
+        qs = " / ".join(_fmt(q.get(k), 2) for k in ("p50", *tail)) if q else "–"
+        cells = []
+        for t in types:
+            e = r["learned"].get(t)
+            cells.append("–" if e is None
+                         else f"{_fmt(e['value'], 2)} {'✓' if e['agrees'] else '✗'}")
+        body.append([r["theta"], r["meaning"],
+                     "–" if g is None else f"[{_fmt(g[0], 2)}, {_fmt(g[1], 2)}]", qs, *cells])
+    doc.table(head, body)
+    bad = [(r["theta"], t) for r in found for t, e in r["learned"].items() if not e["agrees"]]
+    total = sum(len(r["learned"]) for r in found)
+    doc.para(f"{total - len(bad)} of {total} learned values agree."
+             + (" SpeedLimit.tolerance cannot: the experts stay 2–12 % below the limit (a "
+                "negative tolerance) and the catalogue's θ range starts at 0."
+                if any(k == "SpeedLimit.tolerance" for k, _ in bad) else ""))
 
 
 def _curves(doc: _Doc, cfg: FloraConfig, reports: Path) -> None:

@@ -317,8 +317,9 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
     if prunes:  # the figures of the model as saved: pruned on all train windows
         support = prune_unsupported(model, data.train, t.min_support, t.min_confidence)["support"]
         final |= evaluate(model, data, steps, seed=t.seed + best["epoch"])
-        final["pruned_fraction"] = float(model.propositional.pruned[:, model.propositional.or_only]
-                                         .float().mean()) if bool(model.propositional.or_only.any()) else 0.0
+        prop = model.propositional
+        final["pruned_fraction"] = (float(prop.pruned[:, prop.or_only].float().mean())
+                                    if bool(prop.or_only.any()) else 0.0)
         final["median_support"] = float(np.nanmedian(support.cpu().numpy()))
     return {"model": model, "history": history, "best_epoch": best["epoch"],
             "loss_epoch": loss_epoch, "final": final}

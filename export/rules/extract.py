@@ -159,7 +159,8 @@ def _member_formula(
         off_a = off_b = [False] * len(is_and)
     clusters = []
     pruned = prop.pruned[m].tolist() if hasattr(prop, "pruned") else [False] * len(is_and)
-    if any(pruned) and not bool((model.aggregate.gate[m, :, 0] >= model.aggregate.gate[m, :, 1]).all()):
+    gate = model.aggregate.gate[m]
+    if any(pruned) and not bool((gate[:, 0] >= gate[:, 1]).all()):
         raise ValueError(f"member {m}: pruned pairs (⊤) need an all-∧ aggregation")
     for c, (j, k) in enumerate(zip(prop.j.tolist(), prop.k.tolist(), strict=True)):
         if pruned[c]:  # ⊤ in an ∧: dropped

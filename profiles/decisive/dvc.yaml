@@ -188,6 +188,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline report --params params.yaml --params profiles/decisive/params.yaml
     deps:
+      - data/decisive/predicates
       - reports/decisive/eval_summary.json
       - reports/decisive/eval_scenarios.json
       - models
@@ -202,6 +203,7 @@ stages:
       - etl/nuplan/map_arrays.py
       - etl/nuplan/maps.py
       - etl/nuplan/schema.py
+      - etl/synth/actors.py
       - evaluation/baselines/critic.py
       - evaluation/baselines/expert_rules.py
       - evaluation/metrics/__init__.py
@@ -220,6 +222,7 @@ stages:
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
+      - evaluation/real_data.py
       - evaluation/records.py
       - evaluation/report.py
       - evaluation/runs.py
@@ -228,6 +231,7 @@ stages:
       - evaluation/stage.py
       - evaluation/statistics.py
       - evaluation/summary.py
+      - evaluation/table1.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -266,6 +270,7 @@ stages:
       - features/signals/ego.py
       - features/signals/road.py
       - features/signals/scene.py
+      - training/auroc.py
       - training/checkpoint.py
       - training/sln.py
     params:

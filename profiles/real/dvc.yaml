@@ -355,6 +355,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline report --params params.yaml --params profiles/real/params.yaml
     deps:
+      - data/real/predicates
       - reports/real/eval_summary.json
       - reports/real/eval_scenarios.json
       - models/real
@@ -369,6 +370,7 @@ stages:
       - etl/nuplan/map_arrays.py
       - etl/nuplan/maps.py
       - etl/nuplan/schema.py
+      - etl/synth/actors.py
       - evaluation/baselines/critic.py
       - evaluation/baselines/expert_rules.py
       - evaluation/metrics/__init__.py
@@ -387,6 +389,7 @@ stages:
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
+      - evaluation/real_data.py
       - evaluation/records.py
       - evaluation/report.py
       - evaluation/runs.py
@@ -395,6 +398,7 @@ stages:
       - evaluation/stage.py
       - evaluation/statistics.py
       - evaluation/summary.py
+      - evaluation/table1.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -433,6 +437,7 @@ stages:
       - features/signals/ego.py
       - features/signals/road.py
       - features/signals/scene.py
+      - training/auroc.py
       - training/checkpoint.py
       - training/sln.py
     params:
@@ -455,9 +460,9 @@ stages:
       - data/real/negatives
       - models/real
       - reports/real/eval_summary.json
-      - models
       - data/predicates
       - data/negatives
+      - models
       - common/atomic.py
       - common/fingerprint.py
       - common/fpmath.py
@@ -469,6 +474,7 @@ stages:
       - etl/nuplan/map_arrays.py
       - etl/nuplan/maps.py
       - etl/nuplan/schema.py
+      - etl/synth/actors.py
       - evaluation/baselines/critic.py
       - evaluation/baselines/expert_rules.py
       - evaluation/metrics/__init__.py
@@ -496,6 +502,7 @@ stages:
       - evaluation/stage.py
       - evaluation/statistics.py
       - evaluation/summary.py
+      - evaluation/table1.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
