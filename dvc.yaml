@@ -232,7 +232,15 @@ stages:
       - data/synth/logs
       - data/synth/maps
       - data/predicates
-      - models
+      - models/change_lane
+      - models/following
+      - models/near_static
+      - models/near_vru
+      - models/turn
+      - models/stopping
+      - models/starting
+      - models/stationary
+      - models/traversing
       - common/atomic.py
       - common/fingerprint.py
       - common/fpmath.py
@@ -324,7 +332,15 @@ stages:
       - reports/eval_summary.json
       - reports/eval_scenarios.json
       - data/predicates
-      - models
+      - models/change_lane
+      - models/following
+      - models/near_static
+      - models/near_vru
+      - models/turn
+      - models/stopping
+      - models/starting
+      - models/stationary
+      - models/traversing
       - common/atomic.py
       - common/fingerprint.py
       - common/fpmath.py
@@ -355,7 +371,6 @@ stages:
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
-      - evaluation/real_data.py
       - evaluation/records.py
       - evaluation/report.py
       - evaluation/runs.py
@@ -365,6 +380,7 @@ stages:
       - evaluation/statistics.py
       - evaluation/summary.py
       - evaluation/table1.py
+      - evaluation/windows.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -403,7 +419,6 @@ stages:
       - features/signals/ego.py
       - features/signals/road.py
       - features/signals/scene.py
-      - training/auroc.py
       - training/checkpoint.py
       - training/sln.py
     params:

@@ -95,7 +95,15 @@ stages:
       - data/decisive/synth/maps
       - data/decisive/predicates
       - profiles/decisive/scenarios.json
-      - models
+      - models/change_lane
+      - models/following
+      - models/near_static
+      - models/near_vru
+      - models/turn
+      - models/stopping
+      - models/starting
+      - models/stationary
+      - models/traversing
       - common/atomic.py
       - common/fingerprint.py
       - common/fpmath.py
@@ -191,7 +199,15 @@ stages:
       - data/decisive/predicates
       - reports/decisive/eval_summary.json
       - reports/decisive/eval_scenarios.json
-      - models
+      - models/change_lane
+      - models/following
+      - models/near_static
+      - models/near_vru
+      - models/turn
+      - models/stopping
+      - models/starting
+      - models/stationary
+      - models/traversing
       - common/atomic.py
       - common/fingerprint.py
       - common/fpmath.py
@@ -222,7 +238,6 @@ stages:
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
-      - evaluation/real_data.py
       - evaluation/records.py
       - evaluation/report.py
       - evaluation/runs.py
@@ -232,6 +247,7 @@ stages:
       - evaluation/statistics.py
       - evaluation/summary.py
       - evaluation/table1.py
+      - evaluation/windows.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -270,7 +286,6 @@ stages:
       - features/signals/ego.py
       - features/signals/road.py
       - features/signals/scene.py
-      - training/auroc.py
       - training/checkpoint.py
       - training/sln.py
     params:

@@ -389,7 +389,6 @@ stages:
       - evaluation/planning/proposals.py
       - evaluation/planning/simulator.py
       - evaluation/planning/tracker.py
-      - evaluation/real_data.py
       - evaluation/records.py
       - evaluation/report.py
       - evaluation/runs.py
@@ -399,6 +398,7 @@ stages:
       - evaluation/statistics.py
       - evaluation/summary.py
       - evaluation/table1.py
+      - evaluation/windows.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -437,7 +437,6 @@ stages:
       - features/signals/ego.py
       - features/signals/road.py
       - features/signals/scene.py
-      - training/auroc.py
       - training/checkpoint.py
       - training/sln.py
     params:
@@ -462,7 +461,15 @@ stages:
       - reports/real/eval_summary.json
       - data/predicates
       - data/negatives
-      - models
+      - models/change_lane
+      - models/following
+      - models/near_static
+      - models/near_vru
+      - models/turn
+      - models/stopping
+      - models/starting
+      - models/stationary
+      - models/traversing
       - common/atomic.py
       - common/fingerprint.py
       - common/fpmath.py
@@ -503,6 +510,7 @@ stages:
       - evaluation/statistics.py
       - evaluation/summary.py
       - evaluation/table1.py
+      - evaluation/windows.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
