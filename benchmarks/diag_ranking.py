@@ -3,7 +3,8 @@ evaluation's scenarios (a re-plan a second along the logged path, the configured
 proposals), per type and scorer: the share of proposals accepted (score > 0), the share of
 ER's accepted ones it accepts too, the share of re-plans whose best score is tied within
 ``evaluation.tie_tol``, and the share whose best is candidate 0 (`evaluation.ranking`).
-Targets (issue 22): SLN accepts ≥ 50 % of what ER accepts and is tied on ≤ 10 % of re-plans.
+Targets (issue 22): SLN accepts ≥ 50 % of what ER accepts and is tied on ≤ 10 % of re-plans;
+the crisp rules choose as SLN does (``same_as_sln``) on ≥ 90 %.
 
     .venv/bin/python benchmarks/diag_ranking.py
         [--params params.yaml [--params profiles/decisive/params.yaml]] [--per-type N]
@@ -71,7 +72,7 @@ def main() -> None:
         cells = " ".join(f"{v[f]:>13.3f}" if v[f] is not None else f"{'–':>13}" for f in FIGURES)
         print(f"{typ:<12} {k:<6} {cells}  {v['replans']:>7}")
     sln = table.get(("all", "sln"))
-    if sln:
+    if sln and sln["accept_of_er"] is not None:
         print(f"\nSLN accepts {sln['accept_of_er']:.1%} of ER's accepted proposals "
               f"(target ≥ 50 %), tied on {sln['tied']:.1%} of re-plans (target ≤ 10 %)")
     if args.json:

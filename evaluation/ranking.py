@@ -11,7 +11,10 @@ Per scenario type and scorer:
   proposals that differ count (PDM's IDM gives several the same path when the ego is held
   behind a stopped lead or a red light: no scorer can tell those apart);
 * ``first``: the share of re-plans whose best (ties: every tied one counted pro rata) is
-  candidate 0, the slowest proposal with the −1 m offset.
+  candidate 0, the slowest proposal with the −1 m offset;
+* ``same_as_sln``: the share of re-plans where the scorer's best and SLN's can be the same
+  proposal (their tied sets meet): for the crisp rules, whether they choose as the soft
+  scorer does.
 
 `benchmarks/diag_ranking.py` prints the table; `flora evaluate` does not run it.
 """
@@ -24,7 +27,7 @@ import numpy as np
 
 from common.config import FloraConfig
 
-FIGURES = ("accept", "accept_of_er", "tied", "first")
+FIGURES = ("accept", "accept_of_er", "tied", "first", "same_as_sln")
 
 
 def scenario_ranking(cfg: FloraConfig, row: dict, logs_dir: Path, maps_dir: Path,
@@ -43,7 +46,7 @@ def scenario_ranking(cfg: FloraConfig, row: dict, logs_dir: Path, maps_dir: Path
     ego = log.ego.slice(f0, base.steps)
     e = cfg.evaluation
     out = {k: {"proposals": 0, "accepted": 0, "er_accepted": 0, "accepted_of_er": 0,
-               "replans": 0, "tied": 0, "first": 0.0} for k in scorers}
+               "replans": 0, "tied": 0, "first": 0.0, "same_as_sln": 0} for k in scorers}
     step = max(1, int(round(every_s / dt)))
     for k in range(0, min(base.steps, len(ego)), step):
         r = ego.row(k, named=True)
@@ -58,6 +61,8 @@ def scenario_ranking(cfg: FloraConfig, row: dict, logs_dir: Path, maps_dir: Path
         scores = {name: np.asarray(s.score(signals), dtype=np.float64)
                   for name, s in scorers.items()}
         er_ok = scores["er"] > 0 if "er" in scores else None
+        best = {name: set(np.flatnonzero(s >= s.max() - e.tie_tol).tolist())
+                for name, s in scores.items()}
         for name, s in scores.items():
             o = out[name]
             tied = np.flatnonzero(s >= s.max() - e.tie_tol)
@@ -70,6 +75,7 @@ def scenario_ranking(cfg: FloraConfig, row: dict, logs_dir: Path, maps_dir: Path
             o["replans"] += 1
             o["tied"] += int(n_tied > 1)
             o["first"] += float(0 in tied) / len(tied)
+            o["same_as_sln"] += int(bool(best[name] & best.get("sln", set())))
     return out
 
 
@@ -95,6 +101,7 @@ def ranking_table(sums: dict[tuple[str, str], dict]) -> dict[tuple[str, str], di
                   "accept_of_er": ratio(o["accepted_of_er"], o["er_accepted"]),
                   "tied": ratio(o["tied"], o["replans"]),
                   "first": ratio(o["first"], o["replans"]),
+                  "same_as_sln": ratio(o.get("same_as_sln", 0), o["replans"]),
                   "replans": o["replans"]}
             for key, o in sums.items()}
 

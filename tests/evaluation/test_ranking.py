@@ -50,12 +50,12 @@ def test_identical_proposals_share_a_label() -> None:
 def test_ranking_table_ratios() -> None:
     total: dict = {}
     add(total, {"proposals": 15, "accepted": 5, "er_accepted": 10, "accepted_of_er": 4,
-                "replans": 1, "tied": 1, "first": 0.5})
+                "replans": 1, "tied": 1, "first": 0.5, "same_as_sln": 1})
     add(total, {"proposals": 15, "accepted": 10, "er_accepted": 10, "accepted_of_er": 6,
-                "replans": 1, "tied": 0, "first": 0.0})
+                "replans": 1, "tied": 0, "first": 0.0, "same_as_sln": 0})
     row = ranking_table({("turn", "sln"): total})[("turn", "sln")]
     assert row == {"accept": 0.5, "accept_of_er": 0.5, "tied": 0.5, "first": 0.25,
-                   "replans": 2}
+                   "same_as_sln": 0.5, "replans": 2}
     empty = ranking_table({("turn", "er"): {"proposals": 0, "accepted": 0, "er_accepted": 0,
                                             "accepted_of_er": 0, "replans": 0, "tied": 0,
                                             "first": 0}})
