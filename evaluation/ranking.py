@@ -1,6 +1,7 @@
 """Can a scorer rank the planner's proposals? At the logged ego states of evaluation scenarios
-(one re-plan a second along the logged path), the proposals the closed loop would see, scored
-by every scorer (docs/method.md §6, "Ranking the proposals").
+(one re-plan a second along the logged path), the proposals the closed loop would see (the
+configured proposer, `evaluation.planning.simulator`), scored by every scorer
+(docs/method.md §6, "Ranking the proposals").
 
 Per scenario type and scorer:
 
@@ -33,7 +34,8 @@ FIGURES = ("accept", "accept_of_er", "tied", "first", "same_as_sln")
 def scenario_ranking(cfg: FloraConfig, row: dict, logs_dir: Path, maps_dir: Path,
                      scorers: dict[str, object], every_s: float = 1.0) -> dict[str, dict]:
     """Per scorer, the sums behind `FIGURES` over the re-plans of one scenario."""
-    from evaluation.planning.proposals import EgoState, pdm_proposals
+    from evaluation.planning.proposals import EgoState
+    from evaluation.planning.simulator import _propose
     from evaluation.runs import sim_config
     from evaluation.stage import load_scenario
     from features.signals import signals_for
@@ -53,19 +55,16 @@ def scenario_ranking(cfg: FloraConfig, row: dict, logs_dir: Path, maps_dir: Path
         state = EgoState(r["x"], r["y"], r["heading"], max(r["v_lon"], 0.0), r["a_lon"],
                          r["yaw_rate"])
         window = scene.window(k, base.horizon)
-        plans = pdm_proposals(window, state, scene.route_mask, base.num_proposals,
-                              list(e.proposals.speed_fractions),
-                              list(e.proposals.lateral_offsets_m))[0]
+        plans = _propose(window, state, scene.route_mask, base)  # as the closed loop does
         signals = signals_for(window, plans)
         distinct = _distinct(plans)
         scores = {name: np.asarray(s.score(signals), dtype=np.float64)
                   for name, s in scorers.items()}
         er_ok = scores["er"] > 0 if "er" in scores else None
-        best = {name: set(np.flatnonzero(s >= s.max() - e.tie_tol).tolist())
-                for name, s in scores.items()}
+        best = {name: np.flatnonzero(s >= s.max() - e.tie_tol) for name, s in scores.items()}
         for name, s in scores.items():
             o = out[name]
-            tied = np.flatnonzero(s >= s.max() - e.tie_tol)
+            tied = best[name]
             n_tied = len(np.unique(distinct[tied]))
             o["proposals"] += len(s)
             o["accepted"] += int((s > 0).sum())
@@ -75,7 +74,7 @@ def scenario_ranking(cfg: FloraConfig, row: dict, logs_dir: Path, maps_dir: Path
             o["replans"] += 1
             o["tied"] += int(n_tied > 1)
             o["first"] += float(0 in tied) / len(tied)
-            o["same_as_sln"] += int(bool(best[name] & best.get("sln", set())))
+            o["same_as_sln"] += int(len(np.intersect1d(tied, best.get("sln", []))) > 0)
     return out
 
 

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from features.catalogue import SIGNAL_INDEX
+
 # θ → (the expert's DriverParams field, what the θ bounds, the sense): "≤" where the predicate
 # holds below θ (its 95 % quantile is the one to meet), "≥" above it (the 5 %)
 EXPERT_FIELDS = {
@@ -95,15 +97,10 @@ def demonstration_values(data_dir: Path, types: list[str], cap: int = 2000, seed
         x = got[0]
         for k, v in human_values(x).items():
             parts.setdefault(k, []).append(v)
-        lim = x[..., _speed_limit()]
+        lim = x[..., SIGNAL_INDEX["speed_limit"]]
         known = lim[lim != np.float32(CAP["speed_limit"])]
         if known.size:
             lo, hi = min(lo, float(known.min())), max(hi, float(known.max()))
     values = {k: np.concatenate(v) for k, v in parts.items()}
     return values, ((lo, hi) if np.isfinite(lo) else None)
 
-
-def _speed_limit() -> int:
-    from features.catalogue import SIGNAL_INDEX
-
-    return SIGNAL_INDEX["speed_limit"]
