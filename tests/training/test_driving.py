@@ -202,3 +202,21 @@ def test_shared_theta_keeps_one_theta_per_predicate() -> None:
     assert all(v == [None] * 3 for v in R.member_atoms(net, list(layer.names)))
     cfg = load_config(overrides=["training.shared_theta=true"])
     assert cfg.training.shared_theta
+
+
+@pytest.mark.parametrize(("option", "value"), [("pairs", "some"), ("aggregate_ops", "or"),
+                                               ("gates", "hard")])
+def test_an_unknown_network_option_is_named(option: str, value: str) -> None:
+    with pytest.raises(ValueError, match=f"{option} '{value}'"):
+        ScoringLogicNetwork(PassThrough(ACTIONS + CONDITIONS, 1, 3), members=1,
+                            **{option: value})
+
+
+def test_pruned_pairs_under_an_or_gate_are_refused_by_the_extraction() -> None:
+    net = ScoringLogicNetwork(PassThrough(ACTIONS + CONDITIONS, 1, 3), members=1,
+                              pairs="driving", aggregate_ops="gated")
+    with torch.no_grad():
+        net.aggregate.gate[..., 1] = 5.0  # every aggregation gate reads ∨
+        net.propositional.pruned[0, 0] = True
+    with pytest.raises(ValueError, match="member 0: pruned pairs"):
+        R.extract(net, 0)
