@@ -103,6 +103,7 @@ training:
   batch_size: 32
   alpha: 1.0e-3                # θ tightening step, α/lr as the paper's (docs/tuning.md, "training.alpha / beta")
   beta: 1.0e-1                 # ∧-weight step, β/lr as the paper's (docs/tuning.md, "training.alpha / beta")
+  beta_temporal: 1.0e-2        # G / F step toward the stricter operator (docs/tuning.md, "Pace and temporal bias")
   w_max: 5.0                   # cap of the ∧ gate logit; at 2.0 members drift to ⊤ (docs/tuning.md, "training.w_max")
   max_epochs: 60               # the val-loss stop (patience 10) ends most types first (docs/tuning.md, "Driving rules")
   patience: 10                 # early stop: epochs without a better val loss (`stop`)

@@ -95,7 +95,7 @@ class ScenariosConfig(_Section):
 
 
 class PredicatesConfig(_Section):
-    """Which condition predicates each scenario type's model uses (all 20 actions always are).
+    """Which condition predicates each scenario type's model uses (all 21 actions always are).
 
     Names are checked against the catalogue by `features.predicates.predicate_names`.
     """
@@ -116,6 +116,9 @@ class TrainingConfig(_Section):
     alpha: float = _f("θ tightening step: θ ← θ − α·sign(∂J/∂θ)", ge=0)
     beta: float = _f("∧-weight step of the aggregation layers: w∧ ← min(w∧ + β, w_max)", ge=0)
     w_max: float = _f("cap of the ∧ gate logit")
+    beta_temporal: float = _f(
+        "temporal-gate step toward the stricter operator (G / F) of each predicate's literals",
+        ge=0)
     max_epochs: int = _f("epochs at most", ge=1)
     patience: int = _f("early stop: epochs without a better selected epoch (`select`)", ge=1)
     select: Literal["val_auroc", "val_loss", "accept_auroc"] = _f(

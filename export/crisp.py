@@ -108,10 +108,8 @@ class _CrispGraph(_LogicGraph):
                                            self.ints([1])), self.ints([-1, n_members, c]))
                 for lo in (0, mc))  # [N, M, C] each
         clusters = self.op("Mul", self.op("Min", a, b), self.const(s_pair[:, order][None]))
-        if bool(prop.pruned.any()):  # pruned pairs → 1: c·keep + pruned (exact for 0/1)
-            mask = prop.pruned.numpy()[:, order].astype(np.float32)[None]  # [1, M, C]
-            clusters = self.op("Add", self.op("Mul", clusters, self.const(1.0 - mask)),
-                               self.const(mask))
+        if bool(prop.pruned.any()):
+            clusters = self._pruned_true(clusters, prop.pruned.numpy()[:, order][None])
         member = self._aggregate(clusters, c, 2, m.aggregate.gate[None], True)
         member = self.op("Reshape", member, self.ints([-1, n_members]))  # [N, M]
         score = self._aggregate(member, n_members, 1, m.ensemble.gate, False)  # [N, 1]

@@ -301,15 +301,19 @@ class _LogicGraph(_Nodes):
         a, b = self.op("Slice", both, self.ints([0]), self.ints([c]), self.ints([2])), \
             self.op("Slice", both, self.ints([c]), self.ints([2 * c]), self.ints([2]))
         clusters = self._pair(a, b, prop.gate[:, None, order], prop.straight)  # [M, N, C]
-        if bool(prop.pruned.any()):  # pruned pairs → 1: c·keep + pruned (exact for 0/1)
-            mask = prop.pruned[:, order].numpy().astype(np.float32)[:, None]  # [M, 1, C]
-            clusters = self.op("Add", self.op("Mul", clusters, self.const(1.0 - mask)),
-                               self.const(mask))
+        if bool(prop.pruned.any()):
+            clusters = self._pruned_true(clusters, prop.pruned[:, order].numpy()[:, None])
         member = self._aggregate(clusters, c, 2, m.aggregate.gate[:, None], True)
         member = self.op("Reshape", member, self.ints([n_members, -1]))  # [M, N]
         score = self._aggregate(member, n_members, 0, m.ensemble.gate[0, :, None], False)
         self.nodes.append(helper.make_node("Reshape", [score, self.ints([-1])], ["score"]))
         self.nodes.append(helper.make_node("Transpose", [member], ["member_scores"], perm=[1, 0]))
+
+    def _pruned_true(self, clusters: str, pruned: np.ndarray) -> str:
+        """Pruned pairs read ⊤ (1): clusters·(1 − mask) + mask, exact for a 0/1 mask shaped to
+        broadcast against ``clusters``."""
+        mask = pruned.astype(np.float32)
+        return self.op("Add", self.op("Mul", clusters, self.const(1.0 - mask)), self.const(mask))
 
     def attach(self, proto) -> None:
         """Append the nodes to ``proto`` (whose only output is the predicates the graph

@@ -207,6 +207,26 @@ def _atoms(model: ScoringLogicNetwork, signals: torch.Tensor, hard: bool = False
 
 
 @torch.no_grad()
+def temporal_bias_(model: ScoringLogicNetwork, beta: float, w_max: float) -> None:
+    """The temporal analogue of the ∧ bias: each predicate's G logit (F logit) grows by ``beta``
+    where its kept literals are mostly positive (negated), up to ``w_max``. G a is stricter
+    than F a, and ¬F a than ¬G a, so the rules tighten toward what the demonstrations keep
+    over the whole window (docs/method.md §4)."""
+    prop = model.propositional
+    sign = torch.sign(prop.neg)  # [M, C, 2]
+    keep = (~prop.pruned).float()
+    p = model.predicates.num_predicates
+    total = torch.zeros(model.members, p, device=sign.device)
+    total.index_add_(1, prop.j, sign[..., 0] * keep)
+    total.index_add_(1, prop.k, sign[..., 1] * keep)
+    for layer in model.temporal:
+        g = layer.gate
+        g[..., 0] += beta * (total > 0).float()
+        g[..., 1] += beta * (total < 0).float()
+        g.clamp_(max=w_max)
+
+
+@torch.no_grad()
 def prune_unsupported(
     model: ScoringLogicNetwork, windows: torch.Tensor, min_support: float,
     min_confidence: float = 0.0, batch: int = 256,
@@ -266,6 +286,11 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
     n = len(data.train)
     passes = max(1, math.ceil(t.min_epoch_windows / n))  # small types: several passes an epoch
     prunes = t.min_support > 0 or t.min_confidence > 0
+
+    def prune_sampled() -> None:  # on `prune_windows` train windows, drawn from the run's stream
+        sample = torch.randperm(n, generator=gen)[:t.prune_windows].to(device)
+        prune_unsupported(model, data.train[sample], t.min_support, t.min_confidence)
+
     for epoch in range(t.max_epochs):
         model.train()
         t0 = time.perf_counter()
@@ -275,8 +300,7 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
             # train the pairs the demonstrations back (step 0 of a later epoch: the previous
             # epoch's closing pruning holds)
             if prunes and step % t.prune_every == 0 and (step or epoch == 0):
-                sample = torch.randperm(n, generator=gen)[:t.prune_windows].to(device)
-                prune_unsupported(model, data.train[sample], t.min_support, t.min_confidence)
+                prune_sampled()
             batch = data.train[order[i : i + t.batch_size]]
             opt.zero_grad(set_to_none=True)
             s, _ = model(batch)
@@ -285,12 +309,13 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
             opt.step()
             tighten_(model, t.alpha, t.shared_theta)
             model.raise_and_weights(t.beta, t.w_max)
+            if t.beta_temporal > 0:
+                temporal_bias_(model, t.beta_temporal, t.w_max)
             model.fix_gates_()
             losses.append(loss.item())
         seconds = time.perf_counter() - t0
         if prunes:  # the epoch's model as it would be saved: pruned after its last step
-            sample = torch.randperm(n, generator=gen)[:t.prune_windows].to(device)
-            prune_unsupported(model, data.train[sample], t.min_support, t.min_confidence)
+            prune_sampled()
         row = {"epoch": epoch, "train_loss": float(np.mean(losses)),
                "train_score": -float(np.mean(losses)),
                **evaluate(model, data, steps, seed=t.seed + epoch),
@@ -315,12 +340,11 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
     model.load_state_dict(best["state"])
     final = {**history[best["epoch"]]}
     if prunes:  # the figures of the model as saved: pruned on all train windows
-        support = prune_unsupported(model, data.train, t.min_support, t.min_confidence)["support"]
+        prune_unsupported(model, data.train, t.min_support, t.min_confidence)
         final |= evaluate(model, data, steps, seed=t.seed + best["epoch"])
         prop = model.propositional
         final["pruned_fraction"] = (float(prop.pruned[:, prop.or_only].float().mean())
                                     if bool(prop.or_only.any()) else 0.0)
-        final["median_support"] = float(np.nanmedian(support.cpu().numpy()))
     return {"model": model, "history": history, "best_epoch": best["epoch"],
             "loss_epoch": loss_epoch, "final": final}
 
@@ -444,6 +468,13 @@ def run(
         "aggregate_ops": t.aggregate_ops,
         "gates": t.gates,
         "min_support": t.min_support,
+        "min_confidence": t.min_confidence,
+        "prune_every": t.prune_every,
+        "prune_windows": t.prune_windows,
+        "stop": t.stop,
+        "select_accept": t.select_accept,
+        "patience": t.patience,
+        "beta_temporal": t.beta_temporal,
         "min_epoch_windows": t.min_epoch_windows,
         "max_epochs": t.max_epochs,
         "predicates": ",".join(data.names),

@@ -1,4 +1,4 @@
-"""The predicates: 20 action + 63 condition predicates over one step's signals (docs/method.md §2).
+"""The predicates: 21 action + 63 condition predicates over one step's signals (docs/method.md §2).
 
     terms    the declaration types (Theta, Term, Predicate), the helpers the catalogue is written
              with (ge, le, flag, no_flag, th, _p, any_of) and the error classes

@@ -1,4 +1,4 @@
-"""The predicate catalogue: 20 action + 63 condition predicates over one step's signals, and
+"""The predicate catalogue: 21 action + 63 condition predicates over one step's signals, and
 its lookups (by name, the manifest, the per-scenario-type selection of params.yaml).
 
 One definition, three uses (docs/method.md §2): each `Predicate` below is declared once — name,
@@ -43,12 +43,14 @@ if TYPE_CHECKING:
     from common.config import PredicatesConfig
 
 FLAG_K = 10.0  # scale of pure flag predicates: tanh(±5) = ±0.9999
+# above every posted limit (65 mph = 29.06 m/s) and below the unknown-limit cap (30 m/s)
+UNKNOWN_LIMIT_MPS = 29.5
 
 ACT, COND = KINDS
 SAF, COM, EFF, ENV = CATEGORIES
 HALF_PI = math.pi / 2
 
-# ------------------------------------------------------------------------------ 20 actions
+# ------------------------------------------------------------------------------ 21 actions
 ACTIONS: tuple[Predicate, ...] = (
     _p("InDrivable", ACT, SAF, 2.0, ge("drivable_margin", "margin", coef=-1.0),
        [th("margin", 0.3, 0.1, 0.5, "m")],
@@ -147,6 +149,15 @@ ACTIONS: tuple[Predicate, ...] = (
        "The ego is alongside (within 10 m) a slower vehicle in an adjacent lane and faster than "
        "it by at least θ: the per-step part of passing it; the crossing of the relative "
        "position through 0 is left to the temporal layers."),
+    # efficiency: demonstrations keep pace where the road lets them, crawling plans do not
+    # (issue 22 item 8); an unknown limit reads as the 30 m/s cap and exempts the step
+    _p("KeepsPace", ACT, EFF, 1.0,
+       any_of([ge("speed", "fraction", times="speed_limit")],
+              [ge("speed_limit", const=UNKNOWN_LIMIT_MPS, weight=10.0)]),
+       [th("fraction", 0.5, 0.2, 0.9, "× speed limit")],
+       {"speed": 8.0, "speed_limit": 13.0}, {"speed": 2.0, "speed_limit": 13.0},
+       "Speed is at least θ × the lane's speed limit (the pace the demonstrations keep); a "
+       "lane without a known limit (the channel's 30 m/s cap) passes."),
 )
 
 # ------------------------------------------------------------------------------ 63 conditions
@@ -444,7 +455,7 @@ def manifest_entries() -> list[dict[str, Any]]:
 
 
 def predicate_names(cfg_predicates: PredicatesConfig, scenario_type: str) -> list[str]:
-    """All 20 actions + the conditions params.yaml selects for `scenario_type`, in catalogue
+    """All 21 actions + the conditions params.yaml selects for `scenario_type`, in catalogue
     order. ``scenario_type="all"`` gives the "all types" model's set (``all_types``)."""
     if scenario_type == "all":
         chosen = cfg_predicates.all_types

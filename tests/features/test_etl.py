@@ -68,7 +68,7 @@ def test_layout_schema_and_manifest(etl_out, cfg) -> None:
     saved = json.loads((out / "manifest.json").read_text())
     assert saved == manifest
     assert [s["name"] for s in saved["signals"]] == list(SIGNAL_NAMES)
-    assert len(saved["predicates"]) == 83
+    assert len(saved["predicates"]) == 84
     assert saved["window_steps"] == steps and saved["hz"] == cfg.etl.hz
     total = sum(sum(v.values()) for v in saved["counts"].values())
     assert total == len(ids)

@@ -50,11 +50,11 @@ def _full_layer() -> PredicateLayer:
 
 # ------------------------------------------------------------------------------ declarations
 def test_counts_kinds_and_categories() -> None:
-    assert len(P.ACTIONS) == 20 and len(P.CONDITIONS) == 63 and len(P.CATALOGUE) == 83
+    assert len(P.ACTIONS) == 21 and len(P.CONDITIONS) == 63 and len(P.CATALOGUE) == 84
     assert P.CATALOGUE == P.ACTIONS + P.CONDITIONS  # actions first
     assert all(p.kind == "action" for p in P.ACTIONS)
     assert all(p.kind == "condition" for p in P.CONDITIONS)
-    assert len(set(P.NAMES)) == 83
+    assert len(set(P.NAMES)) == 84
     assert {p.category for p in P.CATALOGUE} == set(P.CATEGORIES)
     assert {p.category for p in P.ACTIONS} == set(P.CATEGORIES)
 
@@ -192,7 +192,7 @@ def test_values_are_finite_and_bounded_for_any_finite_signals(values: list[float
     with torch.no_grad():
         layer.theta_raw.copy_(layer.theta_lo + frac * (layer.theta_hi - layer.theta_lo))
     out = layer(x)
-    assert out.shape == (1, steps, 83)
+    assert out.shape == (1, steps, 84)
     assert torch.isfinite(out).all() and out.abs().max() <= 1.0
     out.sum().backward()
     assert torch.isfinite(layer.theta_raw.grad).all()
@@ -337,9 +337,9 @@ def test_params_yaml_selects_10_to_20_conditions_per_type() -> None:
         listed = cfg.predicates.conditions[type_]
         assert 10 <= len(listed) <= 20 and len(set(listed)) == len(listed), type_
         names = P.predicate_names(cfg.predicates, type_)
-        assert names[:20] == list(P.ACTION_NAMES)
-        assert sorted(names[20:], key=P.NAMES.index) == names[20:]
-        assert set(names[20:]) == set(listed)
+        assert names[:len(P.ACTION_NAMES)] == list(P.ACTION_NAMES)
+        assert sorted(names[len(P.ACTION_NAMES):], key=P.NAMES.index) == names[len(P.ACTION_NAMES):]
+        assert set(names[len(P.ACTION_NAMES):]) == set(listed)
     assert P.predicate_names(cfg.predicates, "all") == list(P.NAMES)
 
 
@@ -353,7 +353,7 @@ def test_predicate_names_reports_bad_config() -> None:
     with pytest.raises(KeyError, match="following"):
         P.predicate_names(cfg, "following")
     subset = PredicatesConfig(conditions={}, all_types=["EgoFast", "EgoSlow"])
-    assert P.predicate_names(subset, "all")[20:] == ["EgoSlow", "EgoFast"]
+    assert P.predicate_names(subset, "all")[len(P.ACTION_NAMES):] == ["EgoSlow", "EgoFast"]
 
 
 # ------------------------------------------------------------------------------ vectorised

@@ -220,3 +220,31 @@ def test_pruned_pairs_under_an_or_gate_are_refused_by_the_extraction() -> None:
         net.propositional.pruned[0, 0] = True
     with pytest.raises(ValueError, match="member 0: pruned pairs"):
         R.extract(net, 0)
+
+
+def test_temporal_bias_moves_each_predicate_toward_its_stricter_operator() -> None:
+    from training.train import temporal_bias_
+
+    net = _driving(4, members=2)
+    prop = net.propositional
+    p = net.predicates.num_predicates
+    with torch.no_grad():
+        for t in net.temporal:
+            t.gate.zero_()
+        prop.pruned.zero_()
+        prop.neg.fill_(1.0)  # every literal positive …
+        prop.neg[:, prop.j == 1, 0] = -1.0  # … but A1's, wherever it is the first literal
+        prop.neg[:, prop.k == 1, 1] = -1.0
+        prop.neg[:, prop.j == 2, 0] = 0.0  # A2 (first literal only) and C2 (second only)
+        prop.neg[:, prop.k == 5, 1] = 0.0  # read with sign 0: neither operator moves
+        prop.pruned[:, prop.j == 2] = True
+    temporal_bias_(net, beta=0.5, w_max=0.75)
+    for t in net.temporal:
+        g = t.gate
+        assert torch.equal(g[:, 1], torch.tensor([0.0, 0.5, 0.0]).expand(2, 3))  # F for ¬A1
+        for q in (0, 3, 4):  # positive literals only: G
+            assert torch.equal(g[:, q], torch.tensor([0.5, 0.0, 0.0]).expand(2, 3)), q
+        assert torch.equal(g[:, 5], torch.zeros(2, 3))
+        assert g.shape == (2, p, 3)
+    temporal_bias_(net, beta=0.5, w_max=0.75)  # capped at w_max
+    assert float(net.temporal[0].gate.detach().max()) == 0.75
