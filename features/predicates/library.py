@@ -150,10 +150,11 @@ ACTIONS: tuple[Predicate, ...] = (
        "it by at least θ: the per-step part of passing it; the crossing of the relative "
        "position through 0 is left to the temporal layers."),
     # efficiency: demonstrations keep pace where the road lets them, crawling plans do not
-    # (issue 22 item 8); an unknown limit reads as the 30 m/s cap and exempts the step
+    # (issue 22 item 8); an unknown limit reads as the 30 m/s cap and exempts the step (weight 2:
+    # w·limit near 30 m/s stays within float32 parity of the ONNX graph's a·s + c; 10 did not)
     _p("KeepsPace", ACT, EFF, 1.0,
        any_of([ge("speed", "fraction", times="speed_limit")],
-              [ge("speed_limit", const=UNKNOWN_LIMIT_MPS, weight=10.0)]),
+              [ge("speed_limit", const=UNKNOWN_LIMIT_MPS, weight=2.0)]),
        [th("fraction", 0.5, 0.2, 0.9, "× speed limit")],
        {"speed": 8.0, "speed_limit": 13.0}, {"speed": 2.0, "speed_limit": 13.0},
        "Speed is at least θ × the lane's speed limit (the pace the demonstrations keep); a "

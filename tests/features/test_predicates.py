@@ -123,6 +123,20 @@ def test_documented_examples_have_the_right_sign(pred: P.Predicate) -> None:
     assert out[0, :, 0].tolist() == pytest.approx([ref_true, ref_false], abs=1e-6)
 
 
+@settings(max_examples=60, deadline=None)
+@given(speed=st.floats(0.0, 40.0, width=32), limit=st.sampled_from([5.0, 8.94, 13.4, 22.35, 29.06,
+                                                                     30.0]))
+def test_keeps_pace_holds_at_the_fraction_of_a_known_limit_or_where_it_is_unknown(
+        speed: float, limit: float) -> None:
+    """KeepsPace: speed ≥ θ·limit (θ 0.5 at init); the unknown limit's 30 m/s cap passes, the
+    highest posted US limit below it (65 mph) does not exempt."""
+    v = _value("KeepsPace", speed=speed, speed_limit=limit)
+    if limit == 30.0:
+        assert v > 0.7
+    elif abs(speed - 0.5 * limit) > 1e-3:
+        assert (v > 0) == (speed > 0.5 * limit), (speed, limit, v)
+
+
 def test_known_answers() -> None:
     assert P.get("SafeTTC").theta_init == {"ttc": 3.0}
     assert _value("SafeTTC", ttc=5.0) > 0.5 and _value("SafeTTC", ttc=1.0) < -0.5
