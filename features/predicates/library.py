@@ -45,6 +45,7 @@ if TYPE_CHECKING:
 FLAG_K = 10.0  # scale of pure flag predicates: tanh(±5) = ±0.9999
 # above every posted limit (65 mph = 29.06 m/s) and below the unknown-limit cap (30 m/s)
 UNKNOWN_LIMIT_MPS = 29.5
+REFERENCE_LIMIT_MPS = 13.4  # KeepsPace's limit where none is known: 30 mph, a city street's
 
 ACT, COND = KINDS
 SAF, COM, EFF, ENV = CATEGORIES
@@ -150,15 +151,17 @@ ACTIONS: tuple[Predicate, ...] = (
        "it by at least θ: the per-step part of passing it; the crossing of the relative "
        "position through 0 is left to the temporal layers."),
     # efficiency: demonstrations keep pace where the road lets them, crawling plans do not
-    # (issue 22 item 8); an unknown limit reads as the 30 m/s cap and exempts the step (weight 2:
-    # w·limit near 30 m/s stays within float32 parity of the ONNX graph's a·s + c; 10 did not)
+    # (issue 22 item 8). An unknown limit reads as the 30 m/s cap: the pace is then taken
+    # against REFERENCE_LIMIT_MPS, so "G KeepsPace" and "¬F KeepsPace" both still read a speed
+    # (weight 2: w·limit near 30 m/s stays within float32 parity of the ONNX graph's a·s + c)
     _p("KeepsPace", ACT, EFF, 1.0,
        any_of([ge("speed", "fraction", times="speed_limit")],
-              [ge("speed_limit", const=UNKNOWN_LIMIT_MPS, weight=2.0)]),
+              [ge("speed_limit", const=UNKNOWN_LIMIT_MPS, weight=2.0),
+               ge("speed", "fraction", coef=REFERENCE_LIMIT_MPS)]),
        [th("fraction", 0.5, 0.2, 0.9, "× speed limit")],
        {"speed": 8.0, "speed_limit": 13.0}, {"speed": 2.0, "speed_limit": 13.0},
-       "Speed is at least θ × the lane's speed limit (the pace the demonstrations keep); a "
-       "lane without a known limit (the channel's 30 m/s cap) passes."),
+       "Speed is at least θ × the lane's speed limit (the pace the demonstrations keep); where "
+       "the limit is unknown (the channel's 30 m/s cap), θ × 13.4 m/s (30 mph, urban)."),
 )
 
 # ------------------------------------------------------------------------------ 63 conditions

@@ -128,13 +128,13 @@ def test_documented_examples_have_the_right_sign(pred: P.Predicate) -> None:
                                                                      30.0]))
 def test_keeps_pace_holds_at_the_fraction_of_a_known_limit_or_where_it_is_unknown(
         speed: float, limit: float) -> None:
-    """KeepsPace: speed ≥ θ·limit (θ 0.5 at init); the unknown limit's 30 m/s cap passes, the
-    highest posted US limit below it (65 mph) does not exempt."""
+    """KeepsPace: speed ≥ θ·limit (θ 0.5 at init); the unknown limit's 30 m/s cap reads as the
+    13.4 m/s reference (so neither "G KeepsPace" nor "¬F KeepsPace" passes for free), the
+    highest posted US limit below it (65 mph) as itself."""
     v = _value("KeepsPace", speed=speed, speed_limit=limit)
-    if limit == 30.0:
-        assert v > 0.7
-    elif abs(speed - 0.5 * limit) > 1e-3:
-        assert (v > 0) == (speed > 0.5 * limit), (speed, limit, v)
+    ref = 13.4 if limit == 30.0 else limit
+    if abs(speed - 0.5 * ref) > 1e-3:
+        assert (v > 0) == (speed > 0.5 * ref), (speed, limit, v)
 
 
 def test_known_answers() -> None:
