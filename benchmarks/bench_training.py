@@ -1,7 +1,8 @@
 """Benchmark: SLN training throughput (windows/s, one Adam step of batch 32 incl. the α/β steps)
-for P = 40 and P = 83 predicates, M = 10 members, tree vs chain aggregation, against a naive
-reference implementation (a Python loop over members, G/F through [T, T] masks) measured in
-the same run:
+for P = 40 and P = 83 predicates, M = 10 members, tree vs chain aggregation, and for P = 40 the
+step of the configured method (params.yaml's `training`: driving pairs, straight gates, the
+biases, with and without its pruning), against a naive reference implementation (a Python loop
+over members, G/F through [T, T] masks) measured in the same run:
 
     .venv/bin/python benchmarks/bench_training.py [--steps 10] [--threads 2]
 
@@ -115,6 +116,41 @@ def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool
     return (time.perf_counter() - t0) / steps, (_faults() - f0) / steps
 
 
+def driving_step_time(p: int, x: torch.Tensor, steps: int, prune: bool) -> float:
+    """Seconds per step of the configured method (params.yaml's `training`: driving pairs,
+    straight gates, shared θ, ∧ and temporal biases), as `training.train.train` steps; with
+    ``prune``, its pruning every `prune_every` steps on `prune_windows` windows, amortised."""
+    from pathlib import Path
+
+    from common.config import load_config
+    from training.train import build_model, prune_unsupported, temporal_bias_
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "params.yaml")
+    t = cfg.training
+    names = list(ACTION_NAMES) + list(CONDITION_NAMES[: p - len(ACTION_NAMES)])
+    model = build_model(cfg, names)
+    opt = torch.optim.Adam(model.parameters(), lr=t.lr)
+    pool = torch.randn(t.prune_windows, T, NUM_SIGNALS, generator=torch.Generator().manual_seed(1))
+
+    def one(i: int) -> None:
+        if prune and i % t.prune_every == 0:
+            prune_unsupported(model, pool, t.min_support, t.min_confidence)
+        opt.zero_grad(set_to_none=True)
+        (-model(x)[0].mean()).backward()
+        opt.step()
+        tighten_(model, t.alpha, t.shared_theta)
+        model.raise_and_weights(t.beta, t.w_max)
+        if t.beta_temporal > 0:
+            temporal_bias_(model, t.beta_temporal, t.w_max)
+        model.fix_gates_()
+
+    one(1)
+    t0 = time.perf_counter()
+    for i in range(steps):
+        one(i)
+    return (time.perf_counter() - t0) / steps
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=10)
@@ -159,6 +195,13 @@ def main() -> None:
         rows[-1] = rows[-1][:3] + ("1×", rows[-1][4])
         if p == 40:
             rows[0] = rows[0][:3] + (f"{rows[0][2] / rows[-1][2]:.0f}× naive", rows[0][4])
+            naive_rate = rows[-1][2]
+            steps = max(args.steps, 8)  # whole prune periods
+            for prune, label in ((False, "no pruning"), (True, "pruning amortised")):
+                sec = driving_step_time(p, x, steps, prune)
+                ratio = f"{B / sec / naive_rate:.0f}× naive"
+                rows.append((f"P={p}, M={M}, configured method (params.yaml), {label}",
+                             sec * 1e3, B / sec, ratio, float("nan")))
     print(f"\nbatch {B}, T={T}, {args.threads} threads, one Adam step + α/β steps per batch; "
           f"freed memory retained after the first row: {retained}\n")
     print(f"| {'case':66s} | {'ms/step':>8s} | {'windows/s':>9s} | {'vs naive':>10s} "
