@@ -1,8 +1,10 @@
 """Benchmark: SLN training throughput (windows/s, one Adam step of batch 32 incl. the α/β steps)
 for P = 40 and P = 83 predicates, M = 10 members, tree vs chain aggregation, and for P = 40 the
 step of the configured method (params.yaml's `training`: driving pairs, straight gates, the
-biases, with and without its pruning), against a naive reference implementation (a Python loop
-over members, G/F through [T, T] masks) measured in the same run:
+biases, with and without its pruning) on the per-member path and on the shared-input path
+(members sharing θ read the predicates and temporal options once), against a naive reference
+implementation (a Python loop over members, G/F through [T, T] masks) and the P = 40 tree step
+(issue 23's baseline), all measured in the same run:
 
     .venv/bin/python benchmarks/bench_training.py [--steps 10] [--threads 2]
 
@@ -116,33 +118,29 @@ def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool
     return (time.perf_counter() - t0) / steps, (_faults() - f0) / steps
 
 
-def driving_step_time(p: int, x: torch.Tensor, steps: int, prune: bool) -> float:
+def driving_step_time(p: int, x: torch.Tensor, steps: int, prune: bool, shared: bool) -> float:
     """Seconds per step of the configured method (params.yaml's `training`: driving pairs,
-    straight gates, shared θ, ∧ and temporal biases), as `training.train.train` steps; with
-    ``prune``, its pruning every `prune_every` steps on `prune_windows` windows, amortised."""
+    straight gates, shared θ, ∧ and temporal biases): `training.train.train_step`, with
+    ``prune`` its pruning every `prune_every` steps on `prune_windows` windows, amortised.
+    ``shared``: the shared-input network (predicates and temporal options once for all
+    members); else the per-member layers (the method's path before it)."""
     from pathlib import Path
 
     from common.config import load_config
-    from training.train import build_model, prune_unsupported, temporal_bias_
+    from training.train import build_model, prune_unsupported, train_step
 
     cfg = load_config(Path(__file__).resolve().parents[1] / "params.yaml")
     t = cfg.training
     names = list(ACTION_NAMES) + list(CONDITION_NAMES[: p - len(ACTION_NAMES)])
     model = build_model(cfg, names)
+    model.shared_inputs = shared
     opt = torch.optim.Adam(model.parameters(), lr=t.lr)
     pool = torch.randn(t.prune_windows, T, NUM_SIGNALS, generator=torch.Generator().manual_seed(1))
 
     def one(i: int) -> None:
         if prune and i % t.prune_every == 0:
             prune_unsupported(model, pool, t.min_support, t.min_confidence)
-        opt.zero_grad(set_to_none=True)
-        (-model(x)[0].mean()).backward()
-        opt.step()
-        tighten_(model, t.alpha, t.shared_theta)
-        model.raise_and_weights(t.beta, t.w_max)
-        if t.beta_temporal > 0:
-            temporal_bias_(model, t.beta_temporal, t.w_max)
-        model.fix_gates_()
+        train_step(model, opt, x, t)
 
     one(1)
     t0 = time.perf_counter()
@@ -161,6 +159,8 @@ def main() -> None:
     torch.manual_seed(0)
     x = torch.randn(B, T, NUM_SIGNALS)
     rows = []
+    configured: dict[tuple[bool, bool], float] = {}
+    tree40 = float("nan")  # today's step: P = 40, tree (issue 23's baseline)
 
     def sln(p: int, agg: str) -> tuple[nn.Module, torch.optim.Optimizer]:
         names = list(ACTION_NAMES) + list(CONDITION_NAMES[: p - len(ACTION_NAMES)])
@@ -195,13 +195,15 @@ def main() -> None:
         rows[-1] = rows[-1][:3] + ("1×", rows[-1][4])
         if p == 40:
             rows[0] = rows[0][:3] + (f"{rows[0][2] / rows[-1][2]:.0f}× naive", rows[0][4])
-            naive_rate = rows[-1][2]
+            naive_rate, tree40 = rows[-1][2], rows[-3][2]
             steps = max(args.steps, 8)  # whole prune periods
             for prune, label in ((False, "no pruning"), (True, "pruning amortised")):
-                sec = driving_step_time(p, x, steps, prune)
-                ratio = f"{B / sec / naive_rate:.0f}× naive"
-                rows.append((f"P={p}, M={M}, configured method (params.yaml), {label}",
-                             sec * 1e3, B / sec, ratio, float("nan")))
+                for shared, path in ((False, "per-member"), (True, "shared-input")):
+                    sec = driving_step_time(p, x, steps, prune, shared)
+                    configured[(prune, shared)] = B / sec
+                    ratio = f"{B / sec / naive_rate:.0f}× naive"
+                    rows.append((f"P={p}, M={M}, configured, {path}, {label}",
+                                 sec * 1e3, B / sec, ratio, float("nan")))
     print(f"\nbatch {B}, T={T}, {args.threads} threads, one Adam step + α/β steps per batch; "
           f"freed memory retained after the first row: {retained}\n")
     print(f"| {'case':66s} | {'ms/step':>8s} | {'windows/s':>9s} | {'vs naive':>10s} "
@@ -209,7 +211,12 @@ def main() -> None:
     print(f"|{'-' * 68}|{'-' * 10}|{'-' * 11}|{'-' * 12}|{'-' * 13}|")
     for name, ms, rate, ratio, faults in rows:
         print(f"| {name:66s} | {ms:8.1f} | {rate:9.0f} | {ratio:>10s} | {faults:11.0f} |")
-    print("\ntarget: ≥ 5,000 windows/s for P = 40, M = 10 on 2 cores")
+    print(f"\nP = 40, M = 10 (issue 23 target: ≥ 2.5× today's tree step, {tree40:.0f} "
+          "windows/s in this run):")
+    for prune, label in ((False, "no pruning"), (True, "pruning amortised")):
+        old, new = configured[(prune, False)], configured[(prune, True)]
+        print(f"  configured method, {label}: shared-input {new:.0f} windows/s = "
+              f"{new / tree40:.2f}× the tree step, {new / old:.2f}× the per-member path")
 
 
 if __name__ == "__main__":

@@ -104,5 +104,9 @@ def load_checkpoint(path: Path) -> tuple[ScoringLogicNetwork, dict]:
     state = dict(ckpt["state_dict"])
     state.setdefault("propositional.pruned", model.propositional.pruned)  # … nothing pruned
     model.load_state_dict(state)
+    theta = model.predicates.theta_raw
+    # members that share θ bit for bit read it once (the same values, `_shared_atoms`)
+    model.shared_inputs = (model.gates == "straight" and len(model.temporal) <= 2
+                           and theta.dim() == 2 and bool((theta == theta[:1]).all()))
     model.eval()
     return model, ckpt

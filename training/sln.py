@@ -177,6 +177,109 @@ class _TemporalReduce(torch.autograd.Function):
         return gx, gw, None
 
 
+class _SuffixGF(torch.autograd.Function):
+    """G and F of every suffix (x [..., T] → two [..., T]), fused, for the shared-input path
+    (`ScoringLogicNetwork` with ``shared_inputs``): the scan of `_TemporalScan` without the
+    gate mix, so each option is computed once for all members; the backward is the same
+    analytic one, with the two options' cotangents in place of gy·w_G and gy·w_F."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor, h: float) -> tuple[Tensor, Tensor]:
+        e1, e2 = _weights(x, h)
+        d1, d2 = _rcumsum(e1), _rcumsum(e2)
+        g = _rcumsum(torch.mul(x, e1)).div_(d1)
+        f = _rcumsum(torch.mul(x, e2)).div_(d2)
+        ctx.save_for_backward(x, e1, e2, d1, d2, g, f)
+        ctx.h = h
+        return g, f
+
+    @staticmethod
+    def backward(ctx, gg: Tensor | None, gf: Tensor | None) -> tuple[Tensor, None]:
+        x, e1, e2, d1, d2, g, f = ctx.saved_tensors
+        h = ctx.h
+        hx = x * h
+        gx = torch.zeros_like(x)
+        if gg is not None:
+            q = gg / d1
+            gx += torch.rsub(hx, 1.0).mul_(q.cumsum(-1)).add_(q.mul_(g).cumsum(-1), alpha=h
+                                                              ).mul_(e1)
+        if gf is not None:
+            q = gf / d2
+            gx += (hx + 1.0).mul_(q.cumsum(-1)).sub_(q.mul_(f).cumsum(-1), alpha=h).mul_(e2)
+        return gx, None
+
+
+class _ReduceGF(torch.autograd.Function):
+    """G and F over the whole last axis (x [..., T] → two [...]), fused, for the shared-input
+    path: `_TemporalReduce` without the gate mix."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor, h: float) -> tuple[Tensor, Tensor]:
+        e1, e2 = _weights(x, h)
+        d1, d2 = e1.sum(-1), e2.sum(-1)
+        g = (x * e1).sum(-1).div_(d1)
+        f = (x * e2).sum(-1).div_(d2)
+        ctx.save_for_backward(x, e1, e2, d1, d2, g, f)
+        ctx.h = h
+        return g, f
+
+    @staticmethod
+    def backward(ctx, gg: Tensor | None, gf: Tensor | None) -> tuple[Tensor, None]:
+        x, e1, e2, d1, d2, g, f = ctx.saved_tensors
+        h = ctx.h
+        hx = x * h
+        gx = torch.zeros_like(x)
+        if gg is not None:
+            gx += torch.rsub(hx, 1.0).add_((h * g)[..., None]).mul_(e1).mul_((gg / d1)[..., None])
+        if gf is not None:
+            gx += (hx + 1.0).sub_((h * f)[..., None]).mul_(e2).mul_((gf / d2)[..., None])
+        return gx, None
+
+
+def _path_q(u: Tensor, h: float) -> Tensor:
+    """u [P, 3, B, T] layer 1's options → q [P, 3 (k), 3 (j), 3 (i), B]: for each option k and
+    last-layer op j (G, F, identity), the op's Jacobian at option k against option i, summed
+    over t (`_PathSelect`). G: ∂/∂u_t = e_t (1 − h·u_t + h·G) / D (F: h → −h); identity: δ_t0."""
+    e1, e2 = _weights(u, h)
+    d1, d2 = e1.sum(-1, keepdim=True), e2.sum(-1, keepdim=True)
+    g = (u * e1).sum(-1, keepdim=True) / d1
+    f = (u * e2).sum(-1, keepdim=True) / d2
+    hu = u * h
+    jg = torch.rsub(hu, 1.0).add_(h * g).mul_(e1).div_(d1)  # [P, K, B, T]
+    jf = (hu + 1.0).sub_(h * f).mul_(e2).div_(d2)
+    qg = torch.einsum("pkbt,pibt->pkib", jg, u)
+    qf = torch.einsum("pkbt,pibt->pkib", jf, u)
+    qi = u[None, ..., 0].expand(u.shape[1], -1, -1, -1).transpose(0, 1)  # [P, K, I, B]
+    return torch.stack([qg, qf, qi], 2)
+
+
+class _PathSelect(torch.autograd.Function):
+    """Each member's temporal path (two layers), with the per-member network's gradients.
+
+    w1, w2 [M, P, 3]: the straight gates' weights (one-hot forward); paths [P, 3, 3, B]: the
+    value of every path (layer-1 op k, layer-2 op j); q [P, 3, 3, 3, B] (no gradient): for
+    the path (k, j), ⟨∂(op j)/∂u at u = option k, option i⟩ over t. Forward: y = Σ w1·w2·
+    paths. Backward: the paths and w2 as autograd's; w1 as the per-member layer's, the
+    cotangent at its output (gy times the selected layer-2 op's Jacobian at the selected
+    option) against each option, which is Σ gy·q at the selected (k, j)."""
+
+    @staticmethod
+    def forward(ctx, w1: Tensor, w2: Tensor, paths: Tensor, q: Tensor) -> Tensor:
+        ctx.save_for_backward(w1, w2, paths, q)
+        w = w1[..., :, None] * w2[..., None, :]  # [M, P, 3, 3]
+        return torch.einsum("mpkj,pkjb->mpb", w, paths)
+
+    @staticmethod
+    def backward(ctx, gy: Tensor) -> tuple[Tensor, Tensor, Tensor, None]:
+        w1, w2, paths, q = ctx.saved_tensors
+        w = w1[..., :, None] * w2[..., None, :]
+        g_paths = torch.einsum("mpkj,mpb->pkjb", w, gy)
+        g_path_w = torch.einsum("mpb,pkjb->mpkj", gy, paths)  # ∂y/∂(w1_k·w2_j)
+        g_w2 = (g_path_w * w1[..., :, None]).sum(2)
+        g_w1 = torch.einsum("mpkj,mpb,pkjib->mpi", w, gy, q)
+        return g_w1, g_w2, g_paths, None
+
+
 # ------------------------------------------------------------------------------ gates
 
 
@@ -358,6 +461,44 @@ def _gated(a: Tensor, b: Tensor, logits: Tensor, h: float, hard: bool, straight:
     return torch.addcmul(b, d, u)
 
 
+class _SoftMinTree(torch.autograd.Function):
+    """The ``tree`` aggregation with every gate fixed to ∧, fused: level by level
+    y = b + (a − b)·σ(−h(a − b)), the soft-min2 of neighbours (an odd last input passes
+    through). The gates' ∨ weight e^−60 is below float32's resolution of these values, so
+    this is the gated form's value; the backward is analytic (∂y/∂a = s − h·d·s·(1 − s),
+    ∂y/∂b = 1 − ∂y/∂a) instead of autograd's graph of ~12 ops a level."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor, h: float) -> Tensor:
+        saved = []
+        while x.shape[-1] > 1:
+            n = x.shape[-1]
+            pairs = n // 2
+            a, b = x[..., 0 : 2 * pairs : 2], x[..., 1 : 2 * pairs : 2]
+            d = a - b
+            s = torch.sigmoid(d * -h)
+            y = torch.addcmul(b, d, s)
+            saved += [d, s]
+            x = torch.cat([y, x[..., 2 * pairs :]], -1) if n % 2 else y
+        ctx.save_for_backward(*saved)
+        ctx.h = h
+        return x[..., 0]
+
+    @staticmethod
+    def backward(ctx, gy: Tensor) -> tuple[Tensor, None]:
+        saved, h = ctx.saved_tensors, ctx.h
+        g = gy[..., None]
+        for level in range(len(saved) // 2 - 1, -1, -1):
+            d, s = saved[2 * level], saved[2 * level + 1]
+            pairs = d.shape[-1]
+            gl, rest = g[..., :pairs], g[..., pairs:]  # rest: the odd input passed through
+            da = s - h * d * s * (1 - s)  # ∂y/∂a
+            ga = gl * da
+            out = torch.stack([ga, gl - ga], -1).flatten(-2)  # a, b interleaved
+            g = torch.cat([out, rest], -1) if rest.shape[-1] else out
+        return g, None
+
+
 class Aggregation(nn.Module):
     """Gated ∧/∨ between neighbouring inputs, down to one value.
 
@@ -390,6 +531,8 @@ class Aggregation(nn.Module):
         # x: [M, B, n] → [M, B]
         if self.inputs == 1:
             return x[..., 0]
+        if self.fixed_and and self.mode == "tree" and not hard and torch.is_grad_enabled():
+            return _SoftMinTree.apply(x, h)  # training: the same values, one fused function
         g = self.gate[:, None]  # [M, 1, n-1, 2]
         if self.mode == "chain":
             z = x[..., 0]
@@ -439,8 +582,13 @@ class ScoringLogicNetwork(nn.Module):
         pairs: str = "all",
         aggregate_ops: str = "gated",
         gates: str = "soft",
+        shared_inputs: bool = False,
     ) -> None:
         super().__init__()
+        if shared_inputs and (gates != "straight" or temporal_layers > 2):
+            raise ValueError("shared_inputs needs gates='straight' (a soft gate mixes its "
+                             "options before the next layer, so they cannot be shared) and "
+                             "at most 2 temporal layers (`_PathSelect`)")
         if pairs not in ("all", "driving"):
             raise ValueError(f"pairs {pairs!r}: expected 'all' or 'driving'")
         if aggregate_ops not in ("gated", "and"):
@@ -462,6 +610,9 @@ class ScoringLogicNetwork(nn.Module):
                 raise ValueError("pairs='driving' needs a predicate layer whose first "
                                  "predicates are actions (`PredicateLayer.num_actions` ≥ 1)")
         self.members, self.hardness = members, hardness
+        # every member reads member 0's θ (`training.shared_theta`), so the predicates and
+        # each temporal option (G, F, identity per layer) are computed once (`_shared_atoms`)
+        self.shared_inputs = bool(shared_inputs)
         self.crisp_off = float(crisp_off)  # hard mode: `PropositionalLayer.switched_off`
         self.crisp_and = float(crisp_and)  # hard mode: `PropositionalLayer.reads_and`
         self.temporal = nn.ModuleList(
@@ -480,10 +631,72 @@ class ScoringLogicNetwork(nn.Module):
 
     def member_scores(self, signals: Tensor, hard: bool = False) -> Tensor:
         """[M, B] scores of each member."""
+        return self._clauses(self.atoms(signals, hard), hard)
+
+    def atoms(self, signals: Tensor, hard: bool = False) -> Tensor:
+        """The propositional layer's inputs, signals [B, T, S] → [M, P, B]: the predicates
+        through the temporal layers."""
         rows = getattr(self.predicates, "predicate_major", None)
         if rows is None:  # any [B, T, S] → [M, B, T, P] module (tests use stand-ins)
-            return self.logic(self.predicates(signals), hard)
-        return self._logic(rows(signals), hard)  # [M, P, B, T]: no transpose
+            x = self.predicates(signals).permute(0, 3, 1, 2).contiguous()
+        elif self.shared_inputs:
+            return self._shared_atoms(rows(signals, first_member=True)[0], hard)
+        else:
+            x = rows(signals)  # [M, P, B, T]: no transpose
+        for layer in self.temporal:
+            x = layer(x, self.hardness, hard)  # [M, P, B, T] … last: [M, P, B]
+        return x
+
+    def temporal_selection(self, hard: bool = False) -> Tensor:
+        """[M, P, 3^L] the weight of each path through the temporal layers (index: the ops
+        G, F, id of layer 1, 2, … as base-3 digits, layer 1 first); straight gates: one-hot
+        forward."""
+        w = None
+        for layer in self.temporal:
+            g = (nn.functional.one_hot(layer.gate.argmax(-1), 3).to(layer.gate.dtype)
+                 if hard else layer.weights())  # [M, P, 3]
+            w = g if w is None else (w[..., :, None] * g[..., None, :]).flatten(-2)
+        return w
+
+    def _shared_atoms(self, x: Tensor, hard: bool) -> Tensor:
+        """x [P, B, T] (member 0's predicates) → [M, P, B]. Every path through the temporal
+        layers is computed once, [P, 3^L, B], and each member selects its own (straight gates
+        select one path, so the forward equals the per-member layers'). The gates' gradient
+        is the selected path's cotangent times each alternative path's value
+        (docs/method.md §3)."""
+        h = self.hardness
+        cur = x[:, None]  # [P, K = 1, B, T]
+        if len(self.temporal) == 2 and not hard and torch.is_grad_enabled():
+            g, f = _SuffixGF.apply(cur, h)
+            opts = torch.cat([g, f, cur], 1)  # [P, 3, B, T]: layer 1's G, F, identity
+            g, f = _ReduceGF.apply(opts, h)
+            paths = torch.stack([g, f, opts[..., 0]], 2)  # [P, 3 (layer 1), 3 (layer 2), B]
+            w1, w2 = (layer.weights() for layer in self.temporal)
+            return _PathSelect.apply(w1, w2, paths, _path_q(opts.detach(), h))
+        for layer in self.temporal:
+            if layer.last:
+                if hard:
+                    g, f = cur.amin(-1), cur.amax(-1)
+                elif torch.is_grad_enabled():
+                    g, f = _ReduceGF.apply(cur, h)
+                else:
+                    g, f = soft_min(cur, -1, h), soft_max(cur, -1, h)
+                cur = torch.stack([g, f, cur[..., 0]], 2).flatten(1, 2)  # [P, 3K, B]
+            else:
+                if hard:
+                    g, f = _suffix_hard(cur, torch.minimum), _suffix_hard(cur, torch.maximum)
+                elif torch.is_grad_enabled():
+                    g, f = _SuffixGF.apply(cur, h)
+                else:
+                    g, f = suffix_soft_min_max(cur, h)
+                cur = torch.stack([g, f, cur], 2).flatten(1, 2)  # [P, 3K, B, T]
+        return torch.einsum("mpk,pkb->mpb", self.temporal_selection(hard), cur)
+
+    def _clauses(self, x: Tensor, hard: bool) -> Tensor:
+        """Atoms [M, P, B] → member scores [M, B] (propositional layer, aggregation)."""
+        c = self.propositional(x.transpose(1, 2), self.hardness, hard, self.crisp_off,
+                               self.crisp_and)
+        return self.aggregate(c, self.hardness, hard)  # [M, B]
 
     def logic(self, x: Tensor, hard: bool = False) -> Tensor:
         """The formula part: predicate values [M, B, T, P] → member scores [M, B]."""
@@ -491,11 +704,9 @@ class ScoringLogicNetwork(nn.Module):
 
     def _logic(self, x: Tensor, hard: bool) -> Tensor:
         # x: [M, P, B, T], the predicate layer's own layout (time last for the scans)
-        h = self.hardness
         for layer in self.temporal:
-            x = layer(x, h, hard)  # [M, P, B, T] … last: [M, P, B]
-        c = self.propositional(x.transpose(1, 2), h, hard, self.crisp_off, self.crisp_and)
-        return self.aggregate(c, h, hard)  # [M, B]
+            x = layer(x, self.hardness, hard)  # [M, P, B, T] … last: [M, P, B]
+        return self._clauses(x, hard)
 
     def forward(self, signals: Tensor, hard: bool = False) -> tuple[Tensor, Tensor]:
         m = self.member_scores(signals, hard)  # [M, B]

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from common.atomic import write_json
-from common.config import FloraConfig
+from common.config import FloraConfig, TrainingConfig
 from features.catalogue import SIGNAL_NAMES
 from features.predicates import predicate_names
 from features.predicates.layer import PredicateLayer
@@ -64,18 +64,23 @@ def build_model(cfg: FloraConfig, names: list[str]) -> ScoringLogicNetwork:
         pairs=t.pairs,
         aggregate_ops=t.aggregate_ops,
         gates=t.gates,
+        shared_inputs=t.shared_theta and t.gates == "straight" and t.temporal_layers <= 2,
     )
 
 
 def tighten_(model: ScoringLogicNetwork, alpha: float, shared: bool = False) -> None:
     """θ ← θ − α·sign(∂J/∂θ) = θ + α·sign(∂loss/∂θ) (loss = −J), then clamp to the ranges.
-    ``shared`` (`training.shared_theta`): then every member's θ ← the members' mean, so the
-    ensemble reads one θ per predicate (the members' rows stay bit-for-bit equal, which the
-    exported graphs and the rule atoms take as one θ)."""
+    ``shared`` (`training.shared_theta`): one θ per predicate, so the sign is the summed
+    gradient's over the members' rows (the gradient of the one shared θ; the shared-input
+    network puts it all on row 0), and every row takes the members' mean (the rows stay bit-
+    for-bit equal, which the exported graphs and the rule atoms take as one θ)."""
     layer = model.predicates
     with torch.no_grad():
-        if alpha > 0 and layer.theta_raw.grad is not None:
-            layer.theta_raw.add_(alpha * torch.sign(layer.theta_raw.grad))
+        grad = layer.theta_raw.grad
+        if alpha > 0 and grad is not None:
+            if shared and grad.dim() == 2:
+                grad = grad.sum(0, keepdim=True)
+            layer.theta_raw.add_(alpha * torch.sign(grad))
         layer.clamp_()
         if shared and layer.theta_raw.dim() == 2:
             layer.theta_raw.copy_(layer.theta_raw.mean(0, keepdim=True).expand_as(layer.theta_raw))
@@ -180,7 +185,7 @@ def init_signs_from_data(
     """
     gen = torch.Generator().manual_seed(seed)
     pick = torch.randperm(len(windows), generator=gen)[:samples].to(windows.device)
-    x = _atoms(model, windows[pick])  # [M, P, B]
+    x = model.atoms(windows[pick])  # [M, P, B]
     mean = x.mean(-1)  # [M, P]
     sign = torch.sign(mean)
     prop = model.propositional
@@ -193,17 +198,6 @@ def init_signs_from_data(
             take &= (idx < (actions or 0))[None]
         prop.neg[..., side] = torch.where(take, w.abs() * s, w)
     return mean
-
-
-def _atoms(model: ScoringLogicNetwork, signals: torch.Tensor, hard: bool = False
-           ) -> torch.Tensor:
-    """The propositional layer's inputs: [B, T, S] → [M, P, B] (soft or crisp, no grad)."""
-    rows = getattr(model.predicates, "predicate_major", None)
-    x = (rows(signals) if rows is not None
-         else model.predicates(signals).permute(0, 3, 1, 2).contiguous())
-    for layer in model.temporal:
-        x = layer(x, model.hardness, hard)
-    return x
 
 
 @torch.no_grad()
@@ -250,7 +244,7 @@ def prune_unsupported(
     prop.pruned.zero_()
     try:
         for i in range(0, len(windows), batch):
-            x = _atoms(model, windows[i : i + batch], hard=True)  # [M, P, B]
+            x = model.atoms(windows[i : i + batch], hard=True)  # [M, P, B]
             lit = x.index_select(1, prop.k) * sign[..., None]  # [M, C, B]
             holds += (lit < 0).sum(-1)
             c = prop(x.transpose(1, 2), model.hardness, True, model.crisp_off, model.crisp_and)
@@ -266,6 +260,23 @@ def prune_unsupported(
     pruned[all_gone, confidence[all_gone].argmax(1)] = False
     prop.pruned.copy_(pruned)
     return {"support": support, "confidence": confidence}
+
+
+def train_step(model: ScoringLogicNetwork, opt: torch.optim.Optimizer, batch: torch.Tensor,
+               t: TrainingConfig) -> float:
+    """One step of Algorithm 1 on ``batch`` [B, T, S] (``t``: the `training` config): Adam on
+    −J, then the θ, ∧ and temporal steps and the fixed gates. Returns the loss."""
+    opt.zero_grad(set_to_none=True)
+    s, _ = model(batch)
+    loss = -s.mean()
+    loss.backward()
+    opt.step()
+    tighten_(model, t.alpha, t.shared_theta)
+    model.raise_and_weights(t.beta, t.w_max)
+    if t.beta_temporal > 0:
+        temporal_bias_(model, t.beta_temporal, t.w_max)
+    model.fix_gates_()
+    return loss.item()
 
 
 def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> dict:
@@ -301,18 +312,7 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
             # epoch's closing pruning holds)
             if prunes and step % t.prune_every == 0 and (step or epoch == 0):
                 prune_sampled()
-            batch = data.train[order[i : i + t.batch_size]]
-            opt.zero_grad(set_to_none=True)
-            s, _ = model(batch)
-            loss = -s.mean()
-            loss.backward()
-            opt.step()
-            tighten_(model, t.alpha, t.shared_theta)
-            model.raise_and_weights(t.beta, t.w_max)
-            if t.beta_temporal > 0:
-                temporal_bias_(model, t.beta_temporal, t.w_max)
-            model.fix_gates_()
-            losses.append(loss.item())
+            losses.append(train_step(model, opt, data.train[order[i : i + t.batch_size]], t))
         seconds = time.perf_counter() - t0
         if prunes:  # the epoch's model as it would be saved: pruned after its last step
             prune_sampled()

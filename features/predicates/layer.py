@@ -244,18 +244,22 @@ class PredicateLayer(nn.Module):
         out = out.unflatten(1, signals.shape[:2])  # [M, B, T, P]
         return out if self.members is not None else out[0]
 
-    def predicate_major(self, signals: Tensor) -> Tensor:
+    def predicate_major(self, signals: Tensor, first_member: bool = False) -> Tensor:
         """[B, T, S] → [M, P, B, T] (M = 1 without members): the internal layout, no transpose
-        (what the network's temporal scans want: time last)."""
-        return torch.tanh(self._rows(signals)).unflatten(2, signals.shape[:2])
+        (what the network's temporal scans want: time last). ``first_member``: member 0's θ
+        only, [1, P, B, T] (members that share θ)."""
+        return torch.tanh(self._rows(signals, first_member)).unflatten(2, signals.shape[:2])
 
-    def _rows(self, signals: Tensor) -> Tensor:
+    def _rows(self, signals: Tensor, first_member: bool = False) -> Tensor:
         """[B, T, S] → pre-tanh predicate values [M, P, R = B·T]."""
         _, _, n_sig = signals.shape
         s = signals.reshape(-1, n_sig).T  # [S, R] (a view)
         s = torch.cat([s, s.index_select(0, self.abs_channels).abs()], 0)  # [S + S_abs, R]
         theta = self.theta
         theta = theta.unsqueeze(0) if theta.dim() == 1 else theta  # [M, Θ]
+        if first_member:  # member 0's values; the gradient spread over the members' rows
+            mean = theta.mean(0, keepdim=True)  # (as each row's own would be), so Adam steps
+            theta = theta[:1].detach() + (mean - mean.detach())  # every row alike
         theta = torch.cat([theta, theta.new_ones(theta.shape[0], 1)], 1)[..., None]  # [M,Θ+1,1]
 
         def rows(prefix: str) -> Tensor:  # a·x + c + b·θ → [M, N, R]

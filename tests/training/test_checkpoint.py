@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from common.config import load_config
+from features.catalogue import NUM_SIGNALS
 from training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from training.train import build_model
 
@@ -44,6 +45,13 @@ def test_a_saved_ensemble_loads_back_with_the_same_weights(saved) -> None:
                                strict=True):
         assert k == k2 and torch.equal(a, b)
     assert [p.name for p in path.parent.iterdir()] == ["ensemble.pt"]  # no temp file left
+    # one θ for all members (params.yaml's shared_theta): read once, the same scores
+    assert model.shared_inputs and loaded.shared_inputs
+    x = torch.randn(3, 20, NUM_SIGNALS)
+    with torch.no_grad():
+        shared = loaded(x)[0]
+        loaded.shared_inputs = False
+        assert torch.allclose(shared, loaded(x)[0], atol=1e-6)
 
 
 def test_a_checkpoint_carrying_a_crafted_pickle_is_refused(saved, tmp_path: Path) -> None:

@@ -248,3 +248,90 @@ def test_temporal_bias_moves_each_predicate_toward_its_stricter_operator() -> No
         assert g.shape == (2, p, 3)
     temporal_bias_(net, beta=0.5, w_max=0.75)  # capped at w_max
     assert float(net.temporal[0].gate.detach().max()) == 0.75
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 2))
+def test_the_shared_input_path_is_the_per_member_network(seed: int, layers: int) -> None:
+    """Members that share θ read the predicates once and select among temporal paths computed
+    once (`shared_inputs`): the same scores, soft and crisp, and the same gradients for θ
+    (summed over members: one θ), the pairs and every temporal gate."""
+    from features.catalogue import SIGNAL_NAMES
+    from features.predicates.layer import PredicateLayer
+
+    names = ["SafeTTC", "Comfortable", "KeepsPace", "LeadClose", "EgoSlow"]
+    nets = []
+    for shared in (False, True):
+        layer = PredicateLayer(names, SIGNAL_NAMES, members=3)
+        net = ScoringLogicNetwork(layer, members=3, temporal_layers=layers, seed=seed,
+                                  pairs="driving", aggregate_ops="and", gates="straight",
+                                  shared_inputs=shared)
+        nets.append(net)
+    nets[1].load_state_dict(nets[0].state_dict())
+    gen = torch.Generator().manual_seed(seed)
+    x = torch.randn(5, 12, len(SIGNAL_NAMES), generator=gen, dtype=torch.float32) * 5
+    for hard in (False, True):
+        with torch.no_grad():
+            a, b = nets[0](x, hard)[0], nets[1](x, hard)[0]
+        assert torch.allclose(a, b, atol=1e-6), hard
+    for net in nets:
+        net(x)[0].sum().neg().backward()
+    grads = [{k: v.grad for k, v in n.named_parameters()} for n in nets]
+    theta = grads[1]["predicates.theta_raw"]  # spread over the rows: Adam steps each alike
+    assert torch.allclose(theta, theta[:1].expand_as(theta))
+    for key in grads[0]:
+        g0, g1 = grads[0][key], grads[1][key]
+        if g0 is None:  # the fixed ∧ gates (the fused tree): no gradient in either
+            assert g1 is None, key
+            continue
+        if key == "predicates.theta_raw":
+            g0, g1 = g0.sum(0), g1.sum(0)
+        assert torch.allclose(g0, g1, atol=1e-6, rtol=1e-4), key
+
+
+@pytest.mark.parametrize(("gates", "layers"), [("soft", 2), ("straight", 3)])
+def test_shared_inputs_need_straight_gates_and_two_layers(gates: str, layers: int) -> None:
+    with pytest.raises(ValueError, match="straight"):
+        ScoringLogicNetwork(PassThrough(ACTIONS + CONDITIONS, 2, len(ACTIONS)), members=2,
+                            temporal_layers=layers, pairs="driving", aggregate_ops="and",
+                            gates=gates, shared_inputs=True)
+
+
+@pytest.mark.parametrize("n", [2, 3, 7, 16, 41])
+def test_the_fused_and_tree_is_the_gated_tree(n: int) -> None:
+    """Training runs the fixed-∧ tree as one fused function (`_SoftMinTree`); it must equal
+    the gated tree's value and gradient (its ∨ weight e^−60 is below float precision), and
+    its analytic gradient finite differences (gradcheck, float64)."""
+    from training.sln import Aggregation, _SoftMinTree
+
+    gen = torch.Generator().manual_seed(n)
+    agg = Aggregation(2, n, "tree", gen, fixed_and=True).double()
+    x = (torch.rand(2, 3, n, generator=gen, dtype=torch.float64) * 2 - 1)
+    x1, x2 = x.clone().requires_grad_(), x.clone().requires_grad_()
+    fused = agg(x1, 7.0)
+    agg.fixed_and = False  # the gated form with the same (∧) logits
+    gated = agg(x2, 7.0)
+    w = torch.randn(2, 3, generator=gen, dtype=torch.float64)
+    (fused * w).sum().backward()
+    (gated * w).sum().backward()
+    assert torch.allclose(fused, gated, atol=1e-12)
+    assert torch.allclose(x1.grad, x2.grad, atol=1e-12)
+    torch.autograd.gradcheck(lambda v: _SoftMinTree.apply(v, 7.0), (x.clone().requires_grad_(),))
+
+
+def test_the_shared_temporal_options_have_analytic_gradients() -> None:
+    """`_SuffixGF` / `_ReduceGF` (the options computed once for all members) against finite
+    differences, and against the plain scans' values."""
+    from training.sln import _ReduceGF, _SuffixGF, soft_max, soft_min, suffix_soft_min_max
+
+    gen = torch.Generator().manual_seed(7)
+    x = (torch.rand(3, 2, 13, generator=gen, dtype=torch.float64) * 2 - 1).requires_grad_()
+    torch.autograd.gradcheck(lambda v: _SuffixGF.apply(v, 7.0), (x,))
+    torch.autograd.gradcheck(lambda v: _ReduceGF.apply(v, 7.0), (x,))
+    torch.autograd.gradcheck(lambda v: _SuffixGF.apply(v, 7.0)[1], (x,))  # one output unused
+    with torch.no_grad():
+        g, f = _SuffixGF.apply(x, 7.0)
+        g2, f2 = suffix_soft_min_max(x, 7.0)
+        r, s = _ReduceGF.apply(x, 7.0)
+    assert torch.allclose(g, g2) and torch.allclose(f, f2)
+    assert torch.allclose(r, soft_min(x, -1, 7.0)) and torch.allclose(s, soft_max(x, -1, 7.0))
