@@ -105,12 +105,12 @@ training:
   beta: 1.0e-1                 # ∧-weight step, β/lr as the paper's (docs/tuning.md, "training.alpha / beta")
   beta_temporal: 1.0e-2        # G / F step toward the stricter operator (docs/tuning.md, "Pace and temporal bias")
   w_max: 5.0                   # cap of the ∧ gate logit; at 2.0 members drift to ⊤ (docs/tuning.md, "training.w_max")
-  max_epochs: 60               # the val-loss stop (patience 10) ends most types first (docs/tuning.md, "Driving rules")
+  max_epochs: 150              # the val-loss stop (patience 10) ends every type first (docs/tuning.md, "training.max_train_windows")
   patience: 10                 # early stop: epochs without a better val loss (`stop`)
   select_accept: 0.95          # accept_auroc: val demonstrations to accept
   stop: val_loss               # selected | val_loss: what `patience` counts (the paper's: val loss)
   select: accept_auroc         # val_auroc | val_loss | accept_auroc: best AUROC accepting select_accept of val (docs/tuning.md, "training.select")
-  max_train_windows: 500       # per type, seeded subset (docs/tuning.md, "training.max_train_windows")
+  max_train_windows: null      # all of a type's train windows; N: a seeded subset (docs/tuning.md, "training.max_train_windows")
   pool_below_train: 0          # a type with fewer windows trains on all types' (training/pooling.py); 0: never
   pool_below_val: 0
   min_epoch_windows: 512       # ≥ this many windows an epoch (docs/tuning.md, "training.min_epoch_windows")

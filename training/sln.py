@@ -258,26 +258,39 @@ class _PathSelect(torch.autograd.Function):
 
     w1, w2 [M, P, 3]: the straight gates' weights (one-hot forward); paths [P, 3, 3, B]: the
     value of every path (layer-1 op k, layer-2 op j); q [P, 3, 3, 3, B] (no gradient): for
-    the path (k, j), ⟨∂(op j)/∂u at u = option k, option i⟩ over t. Forward: y = Σ w1·w2·
-    paths. Backward: the paths and w2 as autograd's; w1 as the per-member layer's, the
-    cotangent at its output (gy times the selected layer-2 op's Jacobian at the selected
-    option) against each option, which is Σ gy·q at the selected (k, j)."""
+    the path (k, j), ⟨∂(op j)/∂u at u = option k, option i⟩ over t. Forward: each member's
+    selected path (a gather: the weights are one-hot). Backward: the paths get the members'
+    cotangents, w2 each alternative layer-2 op's value on the selected option (autograd's
+    gradient of Σ w1·w2·paths), and w1 the per-member layer's gradient: the cotangent at its
+    output (gy times the selected layer-2 op's Jacobian) against each option, Σ_b gy·q."""
 
     @staticmethod
     def forward(ctx, w1: Tensor, w2: Tensor, paths: Tensor, q: Tensor) -> Tensor:
-        ctx.save_for_backward(w1, w2, paths, q)
-        w = w1[..., :, None] * w2[..., None, :]  # [M, P, 3, 3]
-        return torch.einsum("mpkj,pkjb->mpb", w, paths)
+        k, j = w1.argmax(-1), w2.argmax(-1)  # [M, P]: the selected ops
+        m_, p_, b_ = w1.shape[0], paths.shape[0], paths.shape[-1]
+        flat = paths.reshape(p_, 9, b_)
+        sel = (k * 3 + j).T  # [P, M]
+        y = flat.gather(1, sel[..., None].expand(p_, m_, b_))  # [P, M, B]
+        ctx.save_for_backward(k, j, paths, q)
+        return y.transpose(0, 1)  # [M, P, B]
 
     @staticmethod
     def backward(ctx, gy: Tensor) -> tuple[Tensor, Tensor, Tensor, None]:
-        w1, w2, paths, q = ctx.saved_tensors
-        w = w1[..., :, None] * w2[..., None, :]
-        g_paths = torch.einsum("mpkj,mpb->pkjb", w, gy)
-        g_path_w = torch.einsum("mpb,pkjb->mpkj", gy, paths)  # ∂y/∂(w1_k·w2_j)
-        g_w2 = (g_path_w * w1[..., :, None]).sum(2)
-        g_w1 = torch.einsum("mpkj,mpb,pkjib->mpi", w, gy, q)
-        return g_w1, g_w2, g_paths, None
+        k, j, paths, q = ctx.saved_tensors
+        p_, b_ = paths.shape[0], paths.shape[-1]
+        m_ = gy.shape[0]
+        g = gy.transpose(0, 1)  # [P, M, B]
+        sel = (k * 3 + j).T[..., None].expand(p_, m_, b_)
+        g_paths = torch.zeros(p_, 9, b_, dtype=gy.dtype, device=gy.device)
+        g_paths.scatter_add_(1, sel, g)
+        # w2: Σ_b gy · paths[selected k, each j]
+        on_k = paths.gather(1, k.T[:, :, None, None].expand(p_, m_, 3, b_))  # [P, M, 3, B]
+        g_w2 = torch.einsum("pmb,pmjb->pmj", g, on_k).transpose(0, 1)
+        # w1: Σ_b gy · q[selected k, selected j, each i]
+        qs = q.reshape(p_, 9, 3, b_).gather(1, ((k * 3 + j).T)[:, :, None, None]
+                                             .expand(p_, m_, 3, b_))  # [P, M, 3, B]
+        g_w1 = torch.einsum("pmb,pmib->pmi", g, qs).transpose(0, 1)
+        return g_w1, g_w2, g_paths.reshape(paths.shape), None
 
 
 # ------------------------------------------------------------------------------ gates

@@ -245,6 +245,11 @@ def prune_unsupported(
     try:
         for i in range(0, len(windows), batch):
             x = model.atoms(windows[i : i + batch], hard=True)  # [M, P, B]
+            if model.crisp_off == 0:  # no switched-off literal: counts from the atoms' signs
+                h, c = _pair_counts(prop, x, model.crisp_and)
+                holds += h
+                sat += c
+                continue
             lit = x.index_select(1, prop.k) * sign[..., None]  # [M, C, B]
             holds += (lit < 0).sum(-1)
             c = prop(x.transpose(1, 2), model.hardness, True, model.crisp_off, model.crisp_and)
@@ -260,6 +265,32 @@ def prune_unsupported(
     pruned[all_gone, confidence[all_gone].argmax(1)] = False
     prop.pruned.copy_(pruned)
     return {"support": support, "confidence": confidence}
+
+
+def _pair_counts(prop, x: torch.Tensor, and_at: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Crisp atoms x [M, P, B] → per pair [M, C]: the windows where its second literal is
+    negative, and where its clause is true (what `prune_unsupported` counts), from one Gram
+    matrix of the atoms' sign indicators instead of the [M, B, C] pair values. A literal
+    s·x is > 0 where x > 0 (s = 1) or x < 0 (s = −1), never (s = 0); an ∨ clause is true
+    unless both literals are ≤ 0, an ∧ clause where both are > 0."""
+    m, p, b = x.shape
+    ones = torch.ones(m, 1, b, dtype=x.dtype, device=x.device)
+    z = torch.cat([(x > 0).to(x.dtype), (x < 0).to(x.dtype), (x <= 0).to(x.dtype),
+                   (x >= 0).to(x.dtype), ones, torch.zeros_like(ones)], 1)  # [M, 4P + 2, B]
+    gram = z @ z.transpose(1, 2)  # [M, 4P + 2, 4P + 2]: windows where both indicators hold
+    s = torch.sign(prop.neg).long()  # [M, C, 2]
+    idx = torch.stack([prop.j, prop.k])[None].expand(m, -1, -1).transpose(1, 2)  # [M, C, 2]
+    one, zero = 4 * p, 4 * p + 1
+    gt = torch.where(s > 0, idx, torch.where(s < 0, idx + p, zero))  # literal > 0
+    le = torch.where(s > 0, idx + 2 * p, torch.where(s < 0, idx + 3 * p, one))  # literal ≤ 0
+    row = torch.arange(m, device=x.device)[:, None]
+    both_gt = gram[row, gt[..., 0], gt[..., 1]]
+    both_le = gram[row, le[..., 0], le[..., 1]]
+    sat = torch.where(prop.reads_and(and_at), both_gt, b - both_le)
+    neg_b = torch.where(s[..., 1] > 0, idx[..., 1] + p, torch.where(s[..., 1] < 0, idx[..., 1],
+                                                                    zero))  # literal < 0
+    holds = gram[row, neg_b, one]
+    return holds, sat
 
 
 def train_step(model: ScoringLogicNetwork, opt: torch.optim.Optimizer, batch: torch.Tensor,

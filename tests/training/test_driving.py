@@ -335,3 +335,25 @@ def test_the_shared_temporal_options_have_analytic_gradients() -> None:
         r, s = _ReduceGF.apply(x, 7.0)
     assert torch.allclose(g, g2) and torch.allclose(f, f2)
     assert torch.allclose(r, soft_min(x, -1, 7.0)) and torch.allclose(s, soft_max(x, -1, 7.0))
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_pruning_counts_from_the_sign_gram_are_the_pair_values_counts(seed: int) -> None:
+    """`_pair_counts` (a Gram matrix of the atoms' sign indicators) counts what the crisp
+    pair values say: the windows where each pair's second literal is < 0 and where its clause
+    is > 0, with zero atoms and zero negation weights included."""
+    from training.train import _pair_counts
+
+    net = _driving(seed)
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        net.propositional.neg[0, :2, 0] = 0.0
+        x = torch.randint(-2, 3, (3, 6, 9), generator=gen).float()  # [M, P, B], zeros too
+        x[1] = torch.rand(6, 9, generator=gen) * 2 - 1
+        prop = net.propositional
+        lit = x.index_select(1, prop.k) * torch.sign(prop.neg[..., 1])[..., None]
+        c = prop(x.transpose(1, 2), net.hardness, True, 0.0, 0.5)
+        holds, sat = _pair_counts(prop, x, 0.5)
+    assert torch.equal(holds, (lit < 0).sum(-1).float())
+    assert torch.equal(sat, (c > 0).sum(1).float())
