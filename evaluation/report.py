@@ -473,15 +473,22 @@ def _thetas_against_the_generator(doc: _Doc, cfg: FloraConfig,
                 if any(k == "SpeedLimit.tolerance" for k, _ in bad) else ""))
 
 
+def _whole(v: float | None) -> int | None:
+    return None if v is None else int(round(v))
+
+
 def _curves(doc: _Doc, cfg: FloraConfig, reports: Path) -> None:
     doc.heading("Training curves")
     rows = []
     for typ in cfg.scenarios.types:
         m = _read_json(cfg.path("models") / typ / "train_report.json") or {}
         c = _read_json(cfg.path("models") / typ / "critic_report.json") or {}
-        rows.append([typ, m.get("epochs"), m.get("val_score"), m.get("auroc"),
-                     m.get("trivial_fraction"), c.get("val_auroc")])
-    doc.table(["type", "SLN epochs", "SLN val score", "SLN val AUROC", "trivial members",
+        rows.append([typ, m.get("train_windows"), m.get("epochs"), m.get("epochs_to_converge"),
+                     _whole(m.get("train_seconds")), _whole(m.get("windows_per_s")),
+                     m.get("val_score"),
+                     m.get("auroc"), m.get("trivial_fraction"), c.get("val_auroc")])
+    doc.table(["type", "SLN train windows", "SLN epochs", "epochs to converge (best val loss)",
+               "train s", "windows/s", "SLN val score", "SLN val AUROC", "trivial members",
                "NC val AUROC"], rows)
     for typ in cfg.scenarios.types:
         png = cfg.path("models") / typ / "curves.png"
