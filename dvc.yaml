@@ -160,6 +160,7 @@ stages:
         - models/${item}/ensemble.pt
         - data/predicates
         - common/atomic.py
+        - export/compiled.py
         - export/graph.py
         - export/onnx.py
         - export/rules/__init__.py
@@ -194,6 +195,7 @@ stages:
         - models/${item}/scorer.onnx
         - models/${item}/predicates.onnx
         - models/${item}/rules.json
+        - models/${item}/rules.onnx
         - models/${item}/export_report.json:
             cache: false
       metrics:
@@ -277,6 +279,7 @@ stages:
       - evaluation/stage.py
       - evaluation/statistics.py
       - evaluation/summary.py
+      - export/compiled.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -381,6 +384,7 @@ stages:
       - evaluation/summary.py
       - evaluation/table1.py
       - evaluation/windows.py
+      - export/compiled.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py

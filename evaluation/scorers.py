@@ -30,14 +30,22 @@ class SlnScorer:
 
 
 class CrispScorer:
-    """The ensemble's extracted rules with hard semantics: the trained network in hard mode
-    (argmax of every selection gate, sign of every negation weight, exact min/max), which is
-    the formula `export.rules` extracts before simplification (tests/export/test_rules.py
-    checks the two agree), each member with its own θ. Run by onnxruntime: the deployed
-    scorer's predicate graph with the crisp logic graph (`export.crisp.crisp_scorer`, built
-    at load in milliseconds); torch eager where the model's predicate layer has no graph."""
+    """The ensemble's extracted rules with hard semantics: ``rules.onnx``, rules.json's rules
+    compiled into one small graph (`export.compiled`: only the predicates and temporal
+    literals the rules read, exactly their robustness), run by onnxruntime. Where the export
+    wrote none (a capped CNF), the trained network in hard mode (argmax of every selection
+    gate, sign of every negation weight, exact min/max: the formula before simplification,
+    `export.crisp.crisp_scorer`; the same sign, tests/export/test_compiled.py)."""
 
     def __init__(self, model_dir: Path | str, threads: int = 1) -> None:
+        from export.compiled import COMPILED_FILE
+        from export.session import onnx_session
+
+        path = Path(model_dir) / COMPILED_FILE
+        self.model = None
+        if path.exists():
+            self.session = onnx_session(path, threads)
+            return
         import torch
 
         from export.crisp import crisp_scorer
@@ -48,8 +56,6 @@ class CrispScorer:
         self.session = None
         proto = crisp_scorer(self.model, int(ckpt["window_steps"]), len(ckpt["signals"]))
         if proto is not None:
-            from export.session import onnx_session
-
             self.session = onnx_session(proto.SerializeToString(), threads)
 
     def score(self, signals: np.ndarray) -> np.ndarray:

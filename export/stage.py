@@ -2,7 +2,8 @@
 
 For one scenario type: load ``models/<type>/ensemble.pt``, export the fused ONNX graph and check
 it against torch on random and real (val) windows (≤ 1e−5, recorded), extract and simplify the
-crisp rules (``rules.json``, validated against ``export/rules.schema.json``), log the ONNX model
+crisp rules (``rules.json``, validated against ``export/rules.schema.json``) and compile them
+(``rules.onnx``, `export.compiled`, checked exact against their robustness), log the ONNX model
 to the type's MLflow training run (explicit signature with a dynamic N, explicit pip
 requirements), register it as ``flora-<type>`` with the alias ``champion``, and write
 ``metrics/export/<type>.json``.
@@ -10,6 +11,7 @@ requirements), register it as ``flora-<type>`` with the alias ``champion``, and 
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from pathlib import Path
@@ -87,6 +89,59 @@ def _log_to_mlflow(
     return None if version is None else str(version)
 
 
+def compile_and_check(doc: dict, model_dir: Path, val: np.ndarray | None, seed: int) -> dict:
+    """rules.onnx (`export.compiled`) beside rules.json, checked on val windows and fresh
+    random ones against `export.rules.robustness` on its own predicates (must be equal) and
+    its predicates against predicates.onnx; returns the figures for the export report. A
+    capped ensemble CNF has no rule list: no rules.onnx (the crisp scorer then runs the
+    network's hard-mode graph)."""
+    from export import rules as rules_mod
+    from export.compiled import COMPILED_FILE, compile_rules
+    from export.graph import PARITY_TOL, random_windows, save, session
+    from features.catalogue import SIGNALS
+
+    path = model_dir / COMPILED_FILE
+    try:
+        proto = compile_rules(doc)
+    except ValueError as exc:
+        path.unlink(missing_ok=True)
+        logger.warning("%s: no %s (%s)", model_dir, COMPILED_FILE, exc)
+        return {"compiled_rules": False}
+    meta = {p.key: p.value for p in proto.metadata_props}
+    names, sets = json.loads(meta["predicate_names"]), json.loads(meta["theta_sets"])
+    sess = session(proto.SerializeToString())
+    full = session(model_dir / "predicates.onnx")
+    catalogue = [p["name"] for p in doc["predicates"]]
+    caps = np.array([sig.cap if sig.cap is not None else 10.0 for sig in SIGNALS], np.float32)
+    inputs = [random_windows(64, int(doc["window_steps"]), caps[:len(doc["signals"])], seed)]
+    if val is not None and len(val):
+        inputs.append(np.ascontiguousarray(val, dtype=np.float32))
+    formula = {"op": "and", "args": [rules_mod.rule_formula(r)
+                                     for r in doc["ensemble"]["rules"]]}
+    worst_pred = 0.0
+    for x in inputs:
+        score, preds = sess.run(["score", "predicates"], {"signals": x})
+        values = {rules_mod.atom_name(n, m): preds[:, k, :, i]
+                  for k, m in enumerate(sets) for i, n in enumerate(names)}
+        want = np.broadcast_to(np.asarray(rules_mod.robustness(formula, values), np.float32),
+                               score.shape)
+        if not np.array_equal(score, want):
+            raise RuntimeError(f"{path}: the compiled rules differ from their robustness by "
+                               f"{float(np.nanmax(np.abs(score - want))):.2e}")
+        deployed = full.run(["predicates"], {"signals": x})[0]  # [N, M, T, P]
+        for k, m in enumerate(sets):
+            cols = [catalogue.index(n) for n in names]
+            diff = np.abs(preds[:, k] - deployed[:, m or 0][..., cols])
+            worst_pred = max(worst_pred, float(diff.max()))
+    if worst_pred > PARITY_TOL:
+        raise RuntimeError(f"{path}: predicates differ from predicates.onnx by "
+                           f"{worst_pred:.2e} (> {PARITY_TOL})")
+    save(proto, path)
+    return {"compiled_rules": True, "compiled_predicates": len(names),
+            "compiled_nodes": len(proto.graph.node),
+            "compiled_max_abs_diff_predicates": worst_pred}
+
+
 def run(
     cfg: FloraConfig,
     scenario_type: str,
@@ -131,6 +186,8 @@ def run(
     )
     doc = rules_mod.build_rules(model, ckpt, val_signals=val[:512] if len(val) else None)
     rules_mod.write(model_dir / "rules.json", doc)
+    compiled = compile_and_check(doc, model_dir, val[:256] if len(val) else None,
+                                 cfg.training.seed)
     summary = doc["ensemble"]["complexity"]
     version = None
     if track:
@@ -155,6 +212,7 @@ def run(
         "registered_version": version,
         "mlflow_run_id": ckpt.get("run_id"),
         "export_seconds": time.perf_counter() - t0,
+        **compiled,
     }
     fid = doc["ensemble"].get("fidelity") or {}
     if fid:

@@ -140,6 +140,7 @@ stages:
       - evaluation/stage.py
       - evaluation/statistics.py
       - evaluation/summary.py
+      - export/compiled.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -248,6 +249,7 @@ stages:
       - evaluation/summary.py
       - evaluation/table1.py
       - evaluation/windows.py
+      - export/compiled.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py

@@ -187,6 +187,7 @@ stages:
         - models/real/${item}/ensemble.pt
         - data/real/predicates
         - common/atomic.py
+        - export/compiled.py
         - export/graph.py
         - export/onnx.py
         - export/rules/__init__.py
@@ -221,6 +222,7 @@ stages:
         - models/real/${item}/scorer.onnx
         - models/real/${item}/predicates.onnx
         - models/real/${item}/rules.json
+        - models/real/${item}/rules.onnx
         - models/real/${item}/export_report.json:
             cache: false
       metrics:
@@ -299,6 +301,7 @@ stages:
       - evaluation/stage.py
       - evaluation/statistics.py
       - evaluation/summary.py
+      - export/compiled.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -399,6 +402,7 @@ stages:
       - evaluation/summary.py
       - evaluation/table1.py
       - evaluation/windows.py
+      - export/compiled.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py
@@ -511,6 +515,7 @@ stages:
       - evaluation/summary.py
       - evaluation/table1.py
       - evaluation/windows.py
+      - export/compiled.py
       - export/crisp.py
       - export/graph.py
       - export/onnx.py

@@ -60,3 +60,36 @@ def test_make_scorer_rejects_unknown_kinds(tmp_path: Path) -> None:
 
     with pytest.raises(ValueError, match="sln, crisp, er, nc"):
         make_scorer("oracle", tmp_path)
+
+
+def test_crisp_scorer_runs_the_compiled_rules_where_the_export_wrote_them(tmp_path: Path
+                                                                         ) -> None:
+    """With rules.onnx (`export.stage.compile_and_check`), the crisp scorer is the simplified
+    rules' robustness: the hard network's sign on every candidate it does not score 0."""
+    from export import onnx as onnx_export
+    from export.stage import compile_and_check
+
+    cfg = load_config(ROOT / "params.yaml", {"training.members": 3})
+    torch.manual_seed(0)
+    model = build_model(cfg, NAMES)
+    with torch.no_grad():
+        prop = model.propositional
+        prop.pruned.copy_(torch.rand(prop.pruned.shape, generator=torch.Generator().manual_seed(1))
+                          < 0.8)
+    save_checkpoint(tmp_path / "ensemble.pt", model, cfg, "stopping", NAMES, None)
+    onnx_export.export(model, tmp_path, {"scenario_type": "stopping", "signal_names": SIGNAL_NAMES,
+                                         "window_steps": 80, "hz": 20.0, "predicate_names": NAMES})
+    ckpt = {"scenario_type": "stopping", "predicates": NAMES, "signals": list(SIGNAL_NAMES),
+            "window_steps": 80, "hz": 20.0}
+    doc = R.build_rules(model, ckpt)
+    signals = np.random.default_rng(0).normal(0.0, 1.0, (9, 80, len(SIGNAL_NAMES))).astype(
+        np.float32)
+    assert compile_and_check(doc, tmp_path, signals, 0)["compiled_rules"]
+    crisp = CrispScorer(tmp_path)
+    assert crisp.model is None  # no torch model loaded: the compiled graph alone
+    got = crisp.score(signals)
+    with torch.no_grad():
+        hard = model(torch.from_numpy(signals), hard=True)[0].numpy()
+    assert got.std() > 1e-3
+    sure = np.abs(hard) > 1e-6
+    assert sure.sum() >= 5 and np.array_equal(np.sign(got[sure]), np.sign(hard[sure]))
