@@ -15,8 +15,9 @@ rules) and the predicate catalogue, not from the network:
 Outputs: ``score`` [N] (exactly `export.rules.robustness` of the rules on the graph's own
 predicate values: min, max and negation are exact in float32), ``rule_robustness`` [N, R] (the
 order of ``rules.json``'s ensemble rules: < 0 violated, what `export.scorer.Scorer.explain`
-reports) and ``predicates`` [N, K, T, P'] (the predicates it read, ``predicate_names`` of
-its metadata, with each θ set of ``theta_sets``: null for the shared θ, K for member K's).
+reports) and, in the checks' variant, ``predicates`` [N, K, T, P'] (the predicates it read,
+``predicate_names`` of its metadata, with each θ set of ``theta_sets``: null for the shared
+θ, K for member K's).
 Importing this module needs no torch; building a graph does.
 """
 
@@ -77,39 +78,38 @@ def _theta_rows(doc: Mapping[str, Any], layer, sets: Sequence[int | None]) -> np
 
 
 class _RulesGraph(Nodes):
-    """The rules' nodes over the predicate graph's ``x_rev`` [K, T', P', N] (time reversed:
-    index T' − 1 is t = 0; predicate p at ``position[p]``)."""
+    """The rules' nodes over the predicate graph's values ``rows`` [K, P', N, T'] (time last and
+    reversed: index T' − 1 is t = 0; predicate p at ``position[p]``)."""
 
     prefix = "rules"
 
-    def __init__(self, x_rev: str, steps: int, position: np.ndarray, n_pred: int,
+    def __init__(self, rows: str, steps: int, position: np.ndarray, n_pred: int,
                  sets: Sequence[int | None], names: Sequence[str],
                  rules: Sequence[Mapping[str, Any]], signals: str = "signals") -> None:
         super().__init__()
         self.steps = steps
-        self._build(x_rev, position, n_pred, list(sets), list(names), rules, signals)
+        self._build(rows, position, n_pred, list(sets), list(names), rules, signals)
 
     def _scan(self, y: str, kind: str) -> str:
-        """Prefix min / max along axis 1 of [R, T', N] (the suffix G / F in natural time):
-        min(y, y shifted by s) for s = 1, 2, 4, … with ±inf padding."""
+        """Prefix min / max along the last axis of [R, N, T'] (the suffix G / F in natural
+        time): min(y, y shifted by s) for s = 1, 2, 4, … with ±inf padding."""
         pad = self.const(np.inf if kind == "Min" else -np.inf)
         s = 1
         while s < self.steps:
-            head = self.op("Slice", y, self.ints([0]), self.ints([self.steps - s]), self.ints([1]))
-            y = self.op(kind, y, self.op("Pad", head, self.ints([0, s, 0, 0, 0, 0]), pad))
+            head = self.op("Slice", y, self.ints([0]), self.ints([self.steps - s]), self.ints([2]))
+            y = self.op(kind, y, self.op("Pad", head, self.ints([0, 0, s, 0, 0, 0]), pad))
             s *= 2
         return y
 
-    def _build(self, x_rev: str, position: np.ndarray, n_pred: int, sets: list,
+    def _build(self, rows: str, position: np.ndarray, n_pred: int, sets: list,
                names: list[str], rules: Sequence[Mapping[str, Any]], signals: str) -> None:
         from onnx import TensorProto, helper
 
         steps = self.steps
         pred_at = {n: i for i, n in enumerate(names)}
         set_at = {m: k for k, m in enumerate(sets)}
-        # base rows [K·P', T', N]: θ set k, predicate p at row k·P' + position[p]
-        base = self.op("Reshape", self.op("Transpose", x_rev, perm=[0, 2, 1, 3]),
-                       self.ints([len(sets) * n_pred, steps, -1]))
+        # base rows [K·P', N, T']: θ set k, predicate p at row k·P' + position[p]
+        base = self.op("Reshape", rows, self.ints([len(sets) * n_pred, -1, steps]))
 
         def row(lit: Mapping[str, Any]) -> int:
             return set_at[lit.get("member")] * n_pred + int(position[pred_at[lit["predicate"]]])
@@ -121,31 +121,37 @@ class _RulesGraph(Nodes):
             if len(ops) > 2 or any(o not in ("G", "F") for o in ops):
                 raise ValueError(f"rules.json: temporal operators {list(ops)}: the compiled "
                                  f"graph reads at most two of G / F")
-        # series [*, T', N]: the base rows, then each inner G / F scan of the rows that need it
-        series, offset = [base], len(sets) * n_pred
-        where: dict[tuple[int, str | None], int] = {}  # (base row, inner op) → series row
+
+        def gather(src: str, idx: list[int], n_rows: int | None) -> str:
+            if n_rows is not None and idx == list(range(n_rows)):
+                return src
+            return self.op("Gather", src, self.ints(idx), axis=0)
+
+        # sources [*, N, T']: the base rows, and each inner G / F scan of the rows needing it
+        sources: dict[str | None, tuple[str, dict[int, int], int | None]] = {
+            None: (base, {r: r for r, _ in atoms}, len(sets) * n_pred)}
         for inner, kind in (("G", "Min"), ("F", "Max")):
-            rows = sorted({r for r, ops in atoms if len(ops) == 2 and ops[1] == inner})
-            if rows:
-                series.append(self._scan(self.op("Gather", base, self.ints(rows), axis=0), kind))
-                where.update({(r, inner): offset + i for i, r in enumerate(rows)})
-                offset += len(rows)
-        y = series[0] if len(series) == 1 else self.op("Concat", *series, axis=0)
-        # atom values at t = 0 [A, N]: outer G / F reduce over the window; a bare predicate
+            need = sorted({r for r, ops in atoms if len(ops) == 2 and ops[1] == inner})
+            if need:
+                sources[inner] = (self._scan(gather(base, need, None), kind),
+                                  {r: i for i, r in enumerate(need)}, len(need))
+        # atom values at t = 0, [a, N] per (inner, outer) group: the outer G / F a reduce over
+        # the window, a bare predicate its value at t = 0
         parts, atom_at = [], {}
-        for outer, kind in (("G", "ReduceMin"), ("F", "ReduceMax"), (None, None)):
-            chosen = [a for a in atoms if (a[1][0] if a[1] else None) == outer]
-            if not chosen:
-                continue
-            src = [where[(r, ops[1])] if len(ops) == 2 else r for r, ops in chosen]
-            g = self.op("Gather", y, self.ints(src), axis=0)  # [a, T', N]
-            parts.append(self.op(kind, g, self.ints([1]), keepdims=0) if kind else
-                         self.op("Gather", g, self.ints(steps - 1), axis=1))
-            atom_at.update({a: len(atom_at) + i for i, a in enumerate(chosen)})
+        for inner in sources:
+            for outer, kind in (("G", "ReduceMin"), ("F", "ReduceMax"), (None, None)):
+                chosen = [a for a in atoms if (a[1][0] if a[1] else None) == outer
+                          and (a[1][1] if len(a[1]) == 2 else None) == inner]
+                if not chosen:
+                    continue
+                src, at, n_src = sources[inner]
+                g = gather(src, [at[r] for r, _ in chosen], n_src)  # [a, N, T']
+                parts.append(self.op(kind, g, self.ints([2]), keepdims=0) if kind else
+                             self.op("Gather", g, self.ints(steps - 1), axis=2))
+                atom_at.update({a: len(atom_at) + i for i, a in enumerate(chosen)})
         n_atoms = len(atom_at)
         width = max((len(_literals(r)) for r in rules), default=0)
-        empty = any(not _literals(r) for r in rules)  # "⊤ → ⊥": −inf for every candidate
-        if empty:
+        if any(not _literals(r) for r in rules):  # "⊤ → ⊥": −inf for every candidate
             shape = self.op("Shape", signals, start=0, end=1)  # [N]
             parts.append(self.op("Unsqueeze", self.op(
                 "ConstantOfShape", shape, value=helper.make_tensor("v", TensorProto.FLOAT, [1],
@@ -178,11 +184,12 @@ class _RulesGraph(Nodes):
         self.nodes.append(helper.make_node("Identity", [score], ["score"]))
 
 
-def compile_rules(doc: Mapping[str, Any]):
+def compile_rules(doc: Mapping[str, Any], predicates: bool = False):
     """``rules.json``'s ensemble rules as an onnx ModelProto: ``signals`` [N, T, S] (the
-    document's channel order) → ``score`` [N], ``rule_robustness`` [N, R], ``predicates``
-    [N, K, T, P'] (module docstring). Raises ValueError on a document the graph cannot read
-    (a capped CNF has no rule list to compile)."""
+    document's channel order) → ``score`` [N], ``rule_robustness`` [N, R] and, with
+    ``predicates``, ``predicates`` [N, K, T, P'] (module docstring; onnxruntime runs every node
+    whatever the outputs asked for, so the deployed graph leaves it out: 15 % of its time).
+    Raises ValueError on a document the graph cannot read (a capped CNF has no rule list)."""
     import onnx
     import torch
     from onnx import TensorProto, helper
@@ -203,25 +210,26 @@ def compile_rules(doc: Mapping[str, Any]):
     with torch.no_grad():
         layer.theta_raw.copy_(torch.from_numpy(_theta_rows(doc, layer, sets)))
     preds = _PredicateGraph(layer, steps)
-    graph = _RulesGraph(preds.output, steps, preds.position, len(names), sets, names, rules)
-    # predicates [N, K, T, P'] of every θ set, natural time and order
+    graph = _RulesGraph(preds.time_last, steps, preds.position, len(names), sets, names, rules)
     g = Nodes()
     g.prefix = "out"
-    natural = g.op("Gather", preds.output, g.ints(preds.position), axis=2)  # [K, T', P', N]
-    fwd = g.op("Slice", natural, g.ints([-1]), g.ints([-(2**63)]), g.ints([1]), g.ints([-1]))
-    g.nodes.append(helper.make_node("Transpose", [fwd], ["predicates"], perm=[3, 0, 1, 2]))
+    outputs = [helper.make_tensor_value_info("score", TensorProto.FLOAT, ["N"]),
+               helper.make_tensor_value_info("rule_robustness", TensorProto.FLOAT,
+                                             ["N", len(rules)])]
+    if predicates:  # [N, K, T, P'] of every θ set, natural time and order
+        natural = g.op("Gather", preds.output, g.ints(preds.position), axis=2)  # [K, T', P', N]
+        fwd = g.op("Slice", natural, g.ints([-1]), g.ints([-(2**63)]), g.ints([1]),
+                   g.ints([-1]))
+        g.nodes.append(helper.make_node("Transpose", [fwd], ["predicates"], perm=[3, 0, 1, 2]))
+        outputs.append(helper.make_tensor_value_info("predicates", TensorProto.FLOAT,
+                                                     ["N", len(sets), steps, len(names)]))
     nodes = preds.nodes + graph.nodes + g.nodes
     inits = preds.inits + graph.inits + g.inits
     proto_graph = helper.make_graph(
         nodes, "flora_rules",
         [helper.make_tensor_value_info("signals", TensorProto.FLOAT,
                                        ["N", steps, len(signal_names)])],
-        [helper.make_tensor_value_info("score", TensorProto.FLOAT, ["N"]),
-         helper.make_tensor_value_info("rule_robustness", TensorProto.FLOAT,
-                                       ["N", len(rules)]),
-         helper.make_tensor_value_info("predicates", TensorProto.FLOAT,
-                                       ["N", len(sets), steps, len(names)])],
-        inits)
+        outputs, inits)
     proto = helper.make_model(proto_graph, opset_imports=[helper.make_opsetid("", OPSET)],
                               producer_name="flora-pipeline")
     proto.ir_version = 10

@@ -134,6 +134,7 @@ class _PredicateGraph(_Nodes):
             self.position = L.final_order.numpy()
         x = out[0] if len(out) == 1 else self.op("Concat", *out, axis=1)
         x = self.op("Reshape", self.op("Tanh", x), ints([0, 0, -1, steps]))  # [M, P, N, T']
+        self.time_last = x  # the same values [M, P, N, T'] (the compiled rules read these)
         return self.op("Transpose", x, perm=[0, 3, 1, 2])  # [M, T', P, N], internal order
 
     def model(self, n_signals: int, members: int, batch: str = "N"):

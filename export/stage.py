@@ -102,14 +102,15 @@ def compile_and_check(doc: dict, model_dir: Path, val: np.ndarray | None, seed: 
 
     path = model_dir / COMPILED_FILE
     try:
-        proto = compile_rules(doc)
+        proto, checked = compile_rules(doc), compile_rules(doc, predicates=True)
     except ValueError as exc:
         path.unlink(missing_ok=True)
         logger.warning("%s: no %s (%s)", model_dir, COMPILED_FILE, exc)
         return {"compiled_rules": False}
     meta = {p.key: p.value for p in proto.metadata_props}
     names, sets = json.loads(meta["predicate_names"]), json.loads(meta["theta_sets"])
-    sess = session(proto.SerializeToString())
+    sess = session(checked.SerializeToString())
+    lean = session(proto.SerializeToString())
     full = session(model_dir / "predicates.onnx")
     catalogue = [p["name"] for p in doc["predicates"]]
     caps = np.array([sig.cap if sig.cap is not None else 10.0 for sig in SIGNALS], np.float32)
@@ -121,6 +122,8 @@ def compile_and_check(doc: dict, model_dir: Path, val: np.ndarray | None, seed: 
     worst_pred = 0.0
     for x in inputs:
         score, preds = sess.run(["score", "predicates"], {"signals": x})
+        if not np.array_equal(lean.run(["score"], {"signals": x})[0], score):
+            raise RuntimeError(f"{path}: the deployed graph differs from the checked one")
         values = {rules_mod.atom_name(n, m): preds[:, k, :, i]
                   for k, m in enumerate(sets) for i, n in enumerate(names)}
         want = np.broadcast_to(np.asarray(rules_mod.robustness(formula, values), np.float32),

@@ -24,11 +24,14 @@ POOL = ["InDrivable", "SafeTTC", "Comfortable", "Stop", "KeepsPace", "CenterInLa
 
 
 def _run(doc: dict, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list, list]:
-    proto = compile_rules(doc)
+    proto = compile_rules(doc, predicates=True)
     meta = {p.key: p.value for p in proto.metadata_props}
     sess = onnx_session(proto.SerializeToString(), 1)
     score, per_rule, preds = sess.run(["score", "rule_robustness", "predicates"],
                                       {"signals": x})
+    lean = onnx_session(compile_rules(doc).SerializeToString(), 1)  # the deployed variant
+    assert [o.name for o in lean.get_outputs()] == ["score", "rule_robustness"]
+    assert np.array_equal(lean.run(["score"], {"signals": x})[0], score)
     return score, per_rule, preds, json.loads(meta["predicate_names"]), json.loads(
         meta["theta_sets"])
 
