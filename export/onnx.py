@@ -1,10 +1,12 @@
 """ONNX export of a trained ensemble: one graph, all M members fused, predicates inside.
 
-``models/<type>/scorer.onnx`` (docs/architecture.md §4 ⚑): input ``signals`` float32 [N, T, S]
-(N dynamic), outputs ``score`` float32 [N] and ``member_scores`` float32 [N, M]; opset 18;
-metadata_props ``scenario_type``, ``signal_names`` (JSON list), ``window_steps``, ``hz``,
-``schema_version``, ``training_run_id`` (+ ``predicate_names``, ``members``). A second graph,
-``predicates.onnx`` (``signals`` → ``predicates`` [N, M, T, P]), lets the runtime explain a
+``models/<type>/scorer.onnx`` (docs/architecture.md §4 ⚑; members that share θ with straight
+gates: `_SharedLogicGraph`, the predicates and temporal paths once): input ``signals``
+float32 [N, T, S] (N dynamic), outputs ``score`` float32 [N] and ``member_scores`` float32
+[N, M]; opset 18; metadata_props ``scenario_type``, ``signal_names`` (JSON list),
+``window_steps``, ``hz``, ``schema_version``, ``training_run_id`` (+ ``predicate_names``,
+``members``). A second graph, ``predicates.onnx`` (``signals`` → ``predicates``
+[N, M, T, P]), lets the runtime explain a
 score with the crisp rules without slowing down scoring.
 
 At export the onnxruntime outputs are compared with torch on fresh random windows and on real
@@ -64,9 +66,11 @@ class _PredicateGraph(_Nodes):
 
     prefix = "p"
 
-    def __init__(self, layer, steps: int, signals: str = "signals") -> None:
+    def __init__(self, layer, steps: int, signals: str = "signals", reverse: bool = True
+                 ) -> None:
+        """``reverse`` False: time in its natural order (index 0 is t = 0)."""
         super().__init__()
-        self.steps = steps
+        self.steps, self.reverse = steps, reverse
         with torch.no_grad():
             self.output = self._build(layer, signals)
 
@@ -85,7 +89,8 @@ class _PredicateGraph(_Nodes):
         theta = torch.cat([theta, theta.new_ones(theta.shape[0], 1)], 1)  # + the constant-1 slot
         m = theta.shape[0]
         steps = self.steps
-        s = self.op("Slice", signals, ints([-1]), ints([-(2**63)]), ints([1]), ints([-1]))
+        s = (self.op("Slice", signals, ints([-1]), ints([-(2**63)]), ints([1]), ints([-1]))
+             if self.reverse else signals)
         s = self.op("Reshape", s, ints([-1, len(L.signal_names)]))
         s = self.op("Transpose", s, perm=[1, 0])  # [S, N·T'], time reversed
         if len(L.abs_channels):  # rows S…: |channel| where a term reads |s|
@@ -244,15 +249,19 @@ class _LogicGraph(_Nodes):
         return self.op("Reshape", self.op("MatMul", self.ones, flat), self.ints([1, self.p, -1]))
 
     def _build(self, model: ScoringLogicNetwork, x_all: str) -> None:
-        from onnx import helper
-
         m = model
         self.mode = m.aggregate.mode
-        n_members, p = m.members, m.predicates.num_predicates
-        self.p = p
+        self.p = m.predicates.num_predicates
         self.ones = self.const(np.ones((1, self.steps)))
-        h = self.const(m.hardness)
         self.neg_h = self.const(-m.hardness)
+        x = self._temporal(m, x_all)  # [M, P, N]
+        self._clauses(m, x, None)
+
+    def _temporal(self, m: ScoringLogicNetwork, x_all: str) -> str:
+        """Predicates [M, T', P, N] through the temporal layers → atoms [M, P, N]."""
+        from onnx import helper
+
+        n_members, p, h = m.members, self.p, self.const(m.hardness)
         n_axis = self.op("Slice", self.op("Shape", x_all), self.ints([3]), self.ints([4]))
         gate_shape = self.op("Concat", self.ints([1, 1, p]), n_axis, axis=0)  # [1, 1, P, N]
         self._n += 1  # one [1, T', P, N] block per member
@@ -286,7 +295,15 @@ class _LogicGraph(_Nodes):
                 y = self.op("Add", y, self.op("Mul", eventually, gates[1]))
                 x = self.op("Add", y, self.op("Mul", now, gates[2]))
             out.append(x)  # [1, P, N]
-        x = self.op("Concat", *out, axis=0)  # [M, P, N]
+        return self.op("Concat", *out, axis=0)  # [M, P, N]
+
+    def _clauses(self, m: ScoringLogicNetwork, x: str, gather: np.ndarray | None) -> None:
+        """Atoms → ``score``, ``member_scores``: the propositional layer and the aggregations.
+        ``x`` [M, P, N] (``gather`` None), or the rows [Q, N] that ``gather`` [M, P] indexes
+        (each member's atom of each predicate, catalogue order)."""
+        from onnx import helper
+
+        n_members = m.members
         # propositional layer: every pair j < k, each input through tanh(w)·x, then ∧/∨. Both
         # inputs in one Gather along P, then pairs last ([M, N, 2C]): the gates broadcast as
         # rows, which onnxruntime runs fastest (docs/tuning.md, "Logic graph arrangement")
@@ -296,7 +313,10 @@ class _LogicGraph(_Nodes):
         order = torch.tensor(tree_order(c) if self.mode == "tree" else range(c))
         pairs = torch.cat([prop.j[order], prop.k[order]])  # the clusters in tree order
         neg = neg[:, order.numpy()]
-        both = self.op("Gather", x, self.ints(self.position[pairs.numpy()]), axis=1)
+        if gather is None:
+            both = self.op("Gather", x, self.ints(self.position[pairs.numpy()]), axis=1)
+        else:  # one Gather of each member's rows: [M, 2C, N]
+            both = self.op("Gather", x, self.ints(gather[:, pairs.numpy()]), axis=0)
         both = self.op("Transpose", both, perm=[0, 2, 1])  # [M, N, 2C]: a, then b
         both = self.op("Mul", both, self.const(neg.transpose(0, 2, 1).reshape(n_members, 1, 2 * c)))
         a, b = self.op("Slice", both, self.ints([0]), self.ints([c]), self.ints([2])), \
@@ -330,6 +350,93 @@ class _LogicGraph(_Nodes):
             helper.make_tensor_value_info("member_scores", TensorProto.FLOAT,
                                           [self.batch_dim, self.members]),
         ])
+
+
+class _SharedLogicGraph(_LogicGraph):
+    """`_LogicGraph` for members that share θ with straight gates (``model.shared_inputs``):
+    the predicates once, [1, T', P, N] (member 0's θ, `_shared_predicates_proto`),
+    and each path through the temporal layers that some member's kept pair reads, once
+    (straight gates select one path per member and predicate: the training network's
+    `_shared_atoms`); a pruned pair reads ⊤ whatever its inputs, so the paths only pruned
+    pairs read are not computed (their inputs point at row 0). Then the propositional layer
+    and the aggregations of `_LogicGraph`, each member gathering its atoms from those rows."""
+
+    @staticmethod
+    def applies(model: ScoringLogicNetwork) -> bool:
+        return (_LogicGraph.applies(model) and bool(getattr(model, "shared_inputs", False))
+                and model.gates == "straight" and len(model.temporal) <= 2)
+
+    def _build(self, model: ScoringLogicNetwork, x_all: str) -> None:
+        m = model
+        self.mode = m.aggregate.mode
+        p, steps = m.predicates.num_predicates, self.steps
+        self.p = p
+        self.neg_h = self.const(-m.hardness)
+        h = self.const(m.hardness)
+        # each member's path per predicate (catalogue order): base-3 digits G, F, identity
+        ops = [layer.gate.argmax(-1).numpy() for layer in m.temporal]  # [M, P] each
+        while len(ops) < 2:  # one layer: the identity first
+            ops.insert(0, np.full_like(ops[0], 2))
+        prop = m.propositional
+        live = np.zeros((m.members, p), bool)  # predicates some kept pair of the member reads
+        keep = ~prop.pruned.numpy()  # [M, C]
+        for col in (prop.j.numpy(), prop.k.numpy()):
+            for k in range(m.members):
+                live[k, col[keep[k]]] = True
+        # [T, P, N] (time first, natural order, stored order): suffix sums (CumSum reversed)
+        # and sums over time along the outer axis, vectorised over the contiguous rows; no
+        # reversed copy of the signals (a Slice with step −1 was a twentieth of the graph)
+        base = self.op("Reshape", x_all, self.ints([steps, p, -1]))
+        paths = sorted({(int(self.position[q]), int(ops[0][k, q]), int(ops[1][k, q]))
+                        for k in range(m.members) for q in range(p) if live[k, q]})
+        if not paths:  # everything pruned: the score is 1 whatever the atoms read
+            paths = [(0, 2, 2)]
+
+        def exp_weights(x: str, op: int) -> str:  # e^{−h·x} (G) or e^{h·x} (F)
+            return self.op("Exp", self.op("Mul", x, h if op == 1 else self.neg_h))
+
+        # layer 1 per (row, op): G, F (suffix soft min / max) or the identity
+        first = {}
+        for a in (0, 1):
+            rows = sorted({r for r, op, _ in paths if op == a})
+            if not rows:
+                continue
+            x = self.op("Gather", base, self.ints(rows), axis=1)  # [T', R, N]
+            w = exp_weights(x, a)
+            axis = self.ints(0)
+            y = self.op("Div", self.op("CumSum", self.op("Mul", x, w), axis, reverse=1),
+                        self.op("CumSum", w, axis, reverse=1))
+            first.update({(r, a): (y, i) for i, r in enumerate(rows)})
+        # layer 2 (t = 0) per layer-1 output: G, F (soft min / max over time) or t = 0
+        parts, row_of = [], {}
+        for a in (2, 0, 1):
+            for b in (0, 1, 2):
+                chosen = [(r, aa, bb) for r, aa, bb in paths if aa == a and bb == b]
+                if not chosen:
+                    continue
+                if a == 2:
+                    y = self.op("Gather", base, self.ints([r for r, _, _ in chosen]), axis=1)
+                else:
+                    y = self.op("Gather", first[(chosen[0][0], a)][0], self.ints(
+                        [first[(r, a)][1] for r, _, _ in chosen]), axis=1)  # [T', q, N]
+                if b == 2:
+                    y = self.op("Gather", y, self.ints(0), axis=0)  # t = 0: [q, N]
+                else:
+                    w = exp_weights(y, b)
+                    y = self.op("Div", self.op("ReduceSum", self.op("Mul", y, w),
+                                               self.ints([0]), keepdims=0),
+                                self.op("ReduceSum", w, self.ints([0]), keepdims=0))
+                parts.append(y)
+                row_of.update({c: len(row_of) + i for i, c in enumerate(chosen)})
+        rows = parts[0] if len(parts) == 1 else self.op("Concat", *parts, axis=0)  # [Q, N]
+        gather = np.zeros((m.members, p), np.int64)  # dead (pruned-only) atoms: row 0
+        for k in range(m.members):
+            for q in range(p):
+                key = (int(self.position[q]), int(ops[0][k, q]), int(ops[1][k, q]))
+                if live[k, q]:
+                    gather[k, q] = row_of[key]
+        self.paths = len(paths)
+        self._clauses(m, rows, gather)
 
 
 class _Predicates(nn.Module):
@@ -391,8 +498,27 @@ def _export_scorer(
     preds.CopyFrom(proto)
     _natural_predicates(preds, "x_rev", batch, model.members, position)
     _save(preds, predicates_path)
-    _LogicGraph(model, "x_rev", example.shape[1], batch, position).attach(proto)
+    if _SharedLogicGraph.applies(model):  # one θ: the predicates of member 0 only
+        proto, position = _shared_predicates_proto(model, example.shape[1], example.shape[2])
+        _SharedLogicGraph(model, "x_rev", example.shape[1], batch, position).attach(proto)
+    else:
+        _LogicGraph(model, "x_rev", example.shape[1], batch, position).attach(proto)
     _save(proto, path)
+
+
+def _shared_predicates_proto(model: ScoringLogicNetwork, steps: int, n_signals: int):
+    """(ModelProto signals → ``x_rev`` [1, T, P, N], member 0's predicates in natural time
+    (the name kept: index 0 is t = 0 here), ``position``):
+    the predicate graph of a one-member copy of the layer with member 0's θ
+    (`_SharedLogicGraph`)."""
+    from features.predicates.layer import PredicateLayer
+
+    layer = model.predicates
+    one = PredicateLayer(layer.names, layer.signal_names, members=1)
+    with torch.no_grad():
+        one.theta_raw.copy_(layer.theta[:1])
+    g = _PredicateGraph(one, steps, reverse=False)
+    return g.model(n_signals, 1), g.position
 
 
 def _predicates_proto(model: ScoringLogicNetwork, steps: int, n_signals: int):

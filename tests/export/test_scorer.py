@@ -321,3 +321,46 @@ def test_the_deployed_graphs_of_a_driving_network_with_pruned_pairs(tmp_path: Pa
         assert want_m.std() > 0.01
         assert np.abs(got - want.numpy()).max() <= 1e-5
         assert np.abs(got_m - want_m.numpy()).max() <= 1e-5
+
+
+@pytest.mark.parametrize(("layers", "prune"), [(2, 0.85), (1, 0.5), (2, 0.0), (2, 1.0)])
+def test_the_shared_input_graph_computes_the_trained_function(tmp_path: Path, layers: int,
+                                                              prune: float) -> None:
+    """Members that share θ with straight gates (`_SharedLogicGraph`): the predicates once and
+    each temporal path some kept pair reads once give the network's scores and member scores
+    (≤ 1e−5) with one or two temporal layers, some, none or all pairs pruned; predicates.onnx
+    still gives every member's predicates."""
+    from export.onnx import _export_scorer, _SharedLogicGraph, session
+    from features.predicates.layer import PredicateLayer
+
+    names = ["InDrivable", "SafeTTC", "Comfortable", "Stop", "KeepsPace", "TrafficLightRed",
+             "LeadClose", "EgoFast"]
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=4)
+    net = ScoringLogicNetwork(layer, members=4, temporal_layers=layers, hardness=30.0, seed=3,
+                              pairs="driving", aggregate_ops="and", gates="straight",
+                              shared_inputs=True).eval()
+    gen = torch.Generator().manual_seed(8)
+    with torch.no_grad():
+        for t in net.temporal:
+            t.gate.copy_(3 * torch.randn(t.gate.shape, generator=gen))
+        net.propositional.neg.copy_(torch.randn(net.propositional.neg.shape, generator=gen))
+        net.propositional.pruned.copy_(torch.rand(net.propositional.pruned.shape,
+                                                  generator=gen) < prune)
+    net.fix_gates_()
+    assert _SharedLogicGraph.applies(net)
+    x = np.random.default_rng(9).normal(0, 2, (11, 80, len(SIGNAL_NAMES))).astype(np.float32)
+    _export_scorer(net, torch.from_numpy(x[:3]), tmp_path / "scorer.onnx",
+                   tmp_path / "predicates.onnx")
+    got, got_m = session(tmp_path / "scorer.onnx").run(["score", "member_scores"],
+                                                       {"signals": x})
+    with torch.no_grad():
+        want, want_m = net(torch.from_numpy(x))
+        want_p = net.predicates(torch.from_numpy(x)).permute(1, 0, 2, 3).numpy()
+    if prune < 1.0:  # the members' scores vary (≫ the tolerance): a real comparison
+        assert want_m.std() > 1e-3
+    else:
+        assert np.all(want_m.numpy() == 1.0)
+    assert np.abs(got - want.numpy()).max() <= 1e-5
+    assert np.abs(got_m - want_m.numpy()).max() <= 1e-5
+    got_p = session(tmp_path / "predicates.onnx").run(["predicates"], {"signals": x})[0]
+    assert got_p.shape == want_p.shape and np.abs(got_p - want_p).max() <= 1e-5
