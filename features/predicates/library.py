@@ -46,6 +46,10 @@ FLAG_K = 10.0  # scale of pure flag predicates: tanh(±5) = ±0.9999
 # above every posted limit (65 mph = 29.06 m/s) and below the unknown-limit cap (30 m/s)
 UNKNOWN_LIMIT_MPS = 29.5
 REFERENCE_LIMIT_MPS = 13.4  # KeepsPace's limit where none is known: 30 mph, a city street's
+PACE_FREE_M = 40.0  # KeepsPace: what lies farther ahead does not ask the ego to slow down
+_FREE_ROAD = {"lead_gap": 100.0, "stop_line_ahead": 100.0, "light_red": 0.0,
+              "stop_sign_ahead": 0.0, "vru_in_path": 100.0, "static_in_path": 100.0,
+              "lane_curvature_ahead": 0.0, "route_end_ahead": 100.0}
 
 ACT, COND = KINDS
 SAF, COM, EFF, ENV = CATEGORIES
@@ -151,17 +155,34 @@ ACTIONS: tuple[Predicate, ...] = (
        "it by at least θ: the per-step part of passing it; the crossing of the relative "
        "position through 0 is left to the temporal layers."),
     # efficiency: demonstrations keep pace where the road lets them, crawling plans do not
-    # (issue 22 item 8). An unknown limit reads as the 30 m/s cap: the pace is then taken
-    # against REFERENCE_LIMIT_MPS, so "G KeepsPace" and "¬F KeepsPace" both still read a speed
-    # (weight 2: w·limit near 30 m/s stays within float32 parity of the ONNX graph's a·s + c)
-    _p("KeepsPace", ACT, EFF, 1.0,
+    # (issue 22 item 8): speed ≥ θ·limit, unless the road ahead asks for less (a lead, a
+    # red light or stop sign, a VRU or an object in the path, a sharp bend, the route's end
+    # within PACE_FREE_M), the exemptions the demonstrations slow down for. An unknown limit
+    # reads as the 30 m/s cap: the pace is then taken against REFERENCE_LIMIT_MPS (weight 2:
+    # w·limit near 30 m/s stays within float32 parity of the ONNX graph's a·s + c). k 0.3 /
+    # (m/s): graded over the few m/s between the proposals' speeds, so among plans that keep
+    # pace the faster scores higher (docs/tuning.md, "Pace and temporal bias")
+    _p("KeepsPace", ACT, EFF, 0.3,
        any_of([ge("speed", "fraction", times="speed_limit")],
               [ge("speed_limit", const=UNKNOWN_LIMIT_MPS, weight=2.0),
-               ge("speed", "fraction", coef=REFERENCE_LIMIT_MPS)]),
+               ge("speed", "fraction", coef=REFERENCE_LIMIT_MPS)],
+              [le("lead_gap", const=PACE_FREE_M, weight=0.1)],
+              [le("stop_line_ahead", const=PACE_FREE_M, weight=0.1),
+               flag("light_red", weight=FLAG_K)],
+              [le("stop_line_ahead", const=PACE_FREE_M, weight=0.1),
+               flag("stop_sign_ahead", weight=FLAG_K)],
+              [le("vru_in_path", const=PACE_FREE_M, weight=0.1)],
+              [le("static_in_path", const=PACE_FREE_M, weight=0.1)],
+              [ge("lane_curvature_ahead", const=0.04, weight=50.0)],
+              [le("route_end_ahead", const=PACE_FREE_M, weight=0.1)]),
        [th("fraction", 0.5, 0.2, 0.9, "× speed limit")],
-       {"speed": 8.0, "speed_limit": 13.0}, {"speed": 2.0, "speed_limit": 13.0},
-       "Speed is at least θ × the lane's speed limit (the pace the demonstrations keep); where "
-       "the limit is unknown (the channel's 30 m/s cap), θ × 13.4 m/s (30 mph, urban)."),
+       {**_FREE_ROAD, "speed": 8.0, "speed_limit": 13.0},
+       {**_FREE_ROAD, "speed": 2.0, "speed_limit": 13.0},
+       "Speed is at least θ × the lane's speed limit (the pace the demonstrations keep), "
+       "unless within 40 m ahead there is a lead vehicle, a stop line with a red light or a "
+       "stop sign, a pedestrian, bicycle or object in the path, or the route's end, or the "
+       "lanes ahead bend sharply (curvature ≥ 0.04 /m); where the limit is unknown (the "
+       "channel's 30 m/s cap), θ × 13.4 m/s (30 mph, urban)."),
 )
 
 # ------------------------------------------------------------------------------ 63 conditions
