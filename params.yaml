@@ -102,6 +102,8 @@ training:
   lr: 1.0e-2                   # Adam; the paper's 1e-4 learns nothing in this budget (docs/tuning.md, "training.lr")
   batch_size: 32
   alpha: 1.0e-3                # θ tightening step, α/lr as the paper's (docs/tuning.md, "training.alpha / beta")
+  norms: [InDrivable, NoCollision, SafeTTC, SpeedLimit, Comfortable, SmoothSteering, CenterInLane,
+          FollowDistance, KeepsPace]   # literals kept positive (docs/method.md §3, "Norms")
   beta: 1.0e-1                 # ∧-weight step, β/lr as the paper's (docs/tuning.md, "training.alpha / beta")
   beta_temporal: 1.0e-2        # G / F step toward the stricter operator (docs/tuning.md, "Pace and temporal bias")
   w_max: 5.0                   # cap of the ∧ gate logit; at 2.0 members drift to ⊤ (docs/tuning.md, "training.w_max")

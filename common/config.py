@@ -114,6 +114,7 @@ class TrainingConfig(_Section):
     lr: float = _f("Adam's learning rate", gt=0)
     batch_size: int = _f("windows per step", ge=1)
     alpha: float = _f("θ tightening step: θ ← θ − α·sign(∂J/∂θ)", ge=0)
+    norms: list[str] = _f("action predicates whose literals stay positive (`fix_norm_signs_`)")
     beta: float = _f("∧-weight step of the aggregation layers: w∧ ← min(w∧ + β, w_max)", ge=0)
     w_max: float = _f("cap of the ∧ gate logit")
     beta_temporal: float = _f(

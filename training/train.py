@@ -201,6 +201,29 @@ def init_signs_from_data(
 
 
 @torch.no_grad()
+def fix_norm_signs_(model: ScoringLogicNetwork, norms: torch.Tensor | None) -> None:
+    """``training.norms``: the literals of these action predicates (indices into the model's
+    predicates) stay positive. A norm — inside the drivable area, clear of others, comfortable,
+    centred, at a safe headway, keeping pace — is what a plan should do; a rule asking for its
+    negation ("¬G F Comfortable": end the plan uncomfortable) only says where the learned θ
+    lie against the demonstrations' noise, and it ranks good plans below bad ones
+    (docs/method.md §3, "Norms")."""
+    if norms is None or not len(norms):
+        return
+    prop = model.propositional
+    for side, idx in ((0, prop.j), (1, prop.k)):
+        is_norm = torch.isin(idx, norms.to(idx.device))[None]  # [1, C]
+        w = prop.neg[..., side]
+        w.copy_(torch.where(is_norm, w.abs().clamp_min(1e-3), w))
+
+
+def norm_indices(names: list[str], norms: list[str]) -> torch.Tensor | None:
+    """Indices of ``norms`` among ``names`` (the model's predicates); None when there are none."""
+    idx = [i for i, n in enumerate(names) if n in set(norms)]
+    return torch.tensor(idx, dtype=torch.long) if idx else None
+
+
+@torch.no_grad()
 def temporal_bias_(model: ScoringLogicNetwork, beta: float, w_max: float) -> None:
     """The temporal analogue of the ∧ bias: each predicate's G logit (F logit) grows by ``beta``
     where its kept literals are mostly positive (negated), up to ``w_max``. G a is stricter
@@ -294,7 +317,7 @@ def _pair_counts(prop, x: torch.Tensor, and_at: float) -> tuple[torch.Tensor, to
 
 
 def train_step(model: ScoringLogicNetwork, opt: torch.optim.Optimizer, batch: torch.Tensor,
-               t: TrainingConfig) -> float:
+               t: TrainingConfig, norms: torch.Tensor | None = None) -> float:
     """One step of Algorithm 1 on ``batch`` [B, T, S] (``t``: the `training` config): Adam on
     −J, then the θ, ∧ and temporal steps and the fixed gates. Returns the loss."""
     opt.zero_grad(set_to_none=True)
@@ -307,6 +330,7 @@ def train_step(model: ScoringLogicNetwork, opt: torch.optim.Optimizer, batch: to
     if t.beta_temporal > 0:
         temporal_bias_(model, t.beta_temporal, t.w_max)
     model.fix_gates_()
+    fix_norm_signs_(model, norms)
     return loss.item()
 
 
@@ -319,6 +343,8 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
     model = build_model(cfg, data.names).to(device)
     if t.sign_init in ("data", "actions"):
         init_signs_from_data(model, data.train, seed=t.seed, actions_only=t.sign_init == "actions")
+    norms = norm_indices(list(data.names), t.norms)
+    fix_norm_signs_(model, norms)
     opt = torch.optim.Adam(model.parameters(), lr=t.lr)
     gen = torch.Generator().manual_seed(t.seed)
     history: list[dict] = []
@@ -343,7 +369,8 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
             # epoch's closing pruning holds)
             if prunes and step % t.prune_every == 0 and (step or epoch == 0):
                 prune_sampled()
-            losses.append(train_step(model, opt, data.train[order[i : i + t.batch_size]], t))
+            losses.append(train_step(model, opt, data.train[order[i : i + t.batch_size]], t,
+                                     norms))
         seconds = time.perf_counter() - t0
         if prunes:  # the epoch's model as it would be saved: pruned after its last step
             prune_sampled()
