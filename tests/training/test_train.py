@@ -286,3 +286,32 @@ def test_data_sign_init_makes_every_literal_true_on_the_demos_so_no_member_is_bo
     kinds = dict.fromkeys(NAMES, "action")
     for m in range(cfg.training.members):
         assert R.describe(R.extract(model, m), NAMES, kinds)["contradiction"] is False
+
+
+def test_norm_literals_stay_positive_through_training_and_other_literals_may_flip() -> None:
+    """``training.norms``: every literal of a norm action (here Comfortable, SafeTTC) is
+    positive at the start and after training, so no extracted rule asks for its negation;
+    the other literals keep whatever sign they learn (some are negative)."""
+    from export import rules as R
+    from training.train import fix_norm_signs_, norm_indices
+
+    norms = ["Comfortable", "SafeTTC"]
+    cfg = _cfg(**{"training.norms": norms, "training.max_epochs": 3})
+    demos = _demos(96, 2)
+    data = Data(demos[:64], demos[64:], _negatives(demos[64:]), NAMES)
+    model = train(cfg, data, torch.device("cpu"))["model"]
+    prop = model.propositional
+    idx = norm_indices(NAMES, norms)
+    assert idx is not None and sorted(idx.tolist()) == [NAMES.index(n) for n in sorted(
+        norms, key=NAMES.index)]
+    for side, col in ((0, prop.j), (1, prop.k)):
+        w = prop.neg[..., side]
+        on = torch.isin(col, idx)
+        assert on.any() and bool((w[:, on] > 0).all())
+        assert bool((w[:, ~on] < 0).any())  # the others are free
+    cnf = R.to_cnf(R.extract(model), NAMES).clauses or []
+    assert not any(x["negated"] and x["predicate"] in norms for c in cnf for x in c)
+    with torch.no_grad():  # the fix itself: a negative norm literal turns positive
+        prop.neg[:, 0, 0] = -abs(prop.neg[:, 0, 0])
+    fix_norm_signs_(model, torch.tensor([int(prop.j[0])]))
+    assert bool((prop.neg[:, 0, 0] > 0).all())
