@@ -123,18 +123,42 @@ def test_documented_examples_have_the_right_sign(pred: P.Predicate) -> None:
     assert out[0, :, 0].tolist() == pytest.approx([ref_true, ref_false], abs=1e-6)
 
 
+_FREE = {"lead_gap": 100.0, "stop_line_ahead": 100.0, "light_red": 0.0, "stop_sign_ahead": 0.0,
+         "vru_in_path": 100.0, "static_in_path": 100.0, "lane_curvature_ahead": 0.0,
+         "route_end_ahead": 100.0}  # nothing ahead asks the ego to slow down
+
+
 @settings(max_examples=60, deadline=None)
 @given(speed=st.floats(0.0, 40.0, width=32), limit=st.sampled_from([5.0, 8.94, 13.4, 22.35, 29.06,
                                                                      30.0]))
 def test_keeps_pace_holds_at_the_fraction_of_a_known_limit_or_where_it_is_unknown(
         speed: float, limit: float) -> None:
-    """KeepsPace: speed ≥ θ·limit (θ 0.5 at init); the unknown limit's 30 m/s cap reads as the
-    13.4 m/s reference (so neither "G KeepsPace" nor "¬F KeepsPace" passes for free), the
-    highest posted US limit below it (65 mph) as itself."""
-    v = _value("KeepsPace", speed=speed, speed_limit=limit)
+    """KeepsPace on a free road: speed ≥ θ·limit (θ 0.5 at init); the unknown limit's 30 m/s
+    cap reads as the 13.4 m/s reference (so neither "G KeepsPace" nor "¬F KeepsPace" passes for
+    free), the highest posted US limit below it (65 mph) as itself."""
+    v = _value("KeepsPace", speed=speed, speed_limit=limit, **_FREE)
     ref = 13.4 if limit == 30.0 else limit
     if abs(speed - 0.5 * ref) > 1e-3:
         assert (v > 0) == (speed > 0.5 * ref), (speed, limit, v)
+
+
+@settings(max_examples=60, deadline=None)
+@given(speed=st.floats(0.0, 5.0, width=32),
+       ahead=st.sampled_from([{"lead_gap": 20.0}, {"stop_line_ahead": 15.0, "light_red": 1.0},
+                              {"stop_line_ahead": 30.0, "stop_sign_ahead": 1.0},
+                              {"vru_in_path": 10.0}, {"static_in_path": 25.0},
+                              {"lane_curvature_ahead": 0.08}, {"route_end_ahead": 5.0}]),
+       far=st.sampled_from([{"lead_gap": 60.0}, {"stop_line_ahead": 15.0, "light_red": 0.0},
+                            {"stop_line_ahead": 60.0, "light_red": 1.0},
+                            {"lane_curvature_ahead": 0.02}]))
+def test_keeps_pace_exempts_what_asks_the_ego_to_slow_down(speed: float, ahead: dict,
+                                                           far: dict) -> None:
+    """A crawl (≤ 5 m/s under a 13.4 m/s limit) keeps pace where a lead, a red light or stop
+    sign at the stop line, a VRU or object in the path, a sharp bend or the route's end lies
+    within 40 m; not where they are farther, the stop line's light is not red, or the bend is
+    gentle."""
+    assert _value("KeepsPace", speed=speed, speed_limit=13.4, **{**_FREE, **ahead}) > 0
+    assert _value("KeepsPace", speed=speed, speed_limit=13.4, **{**_FREE, **far}) < 0
 
 
 def test_known_answers() -> None:
