@@ -77,4 +77,5 @@ def test_import_names_a_bad_source_or_folder(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "without SRC" in res.output
     res = runner.invoke(app, ["import", "commonroad", str(tmp_path / "missing"),
                               "--out", str(tmp_path / "out")])
-    assert res.exit_code == 2 and "missing" in res.output and "no such file" in res.output
+    text = " ".join(res.output.split())  # the console wraps a long tmp path anywhere
+    assert res.exit_code == 2 and "missing" in text and "no such file" in text
