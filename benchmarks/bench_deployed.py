@@ -26,19 +26,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def timeit(fns: dict, repeats: int) -> dict[str, np.ndarray]:
-    """ms per call of each fn, interleaved round by round (the box's speed drifts)."""
-    out: dict[str, list[float]] = {k: [] for k in fns}
-    for fn in fns.values():
-        fn()
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            out[name].append(time.perf_counter() - t0)
-    return {k: np.array(v) * 1e3 for k, v in out.items()}
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench_scorer's interleaved timing
 
 
 def main() -> None:
@@ -50,6 +38,7 @@ def main() -> None:
     args = ap.parse_args()
 
     import torch
+    from bench_scorer import timeit  # a sibling script (sys.path above)
 
     from common.config import load_config
     from evaluation.baselines.expert_rules import ExpertRules
@@ -106,11 +95,11 @@ def main() -> None:
             want = model(torch.from_numpy(x.copy()))[0].numpy()
         parity = float(np.abs(s_soft.run(["score"], {"signals": x})[0] - want).max())
         t = timeit({
-            "compiled": lambda s=s_comp, x=x: s.run(["score"], {"signals": x}),
-            "hard": lambda s=s_hard, x=x: s.run(["score"], {"signals": x}),
-            "soft": lambda s=s_soft, x=x: s.run(["score"], {"signals": x}),
-            "soft_old": lambda s=s_old, x=x: s.run(["score"], {"signals": x}),
-            "er": lambda x=x: er.score(x),
+            "compiled": (lambda s=s_comp, x=x: s.run(["score"], {"signals": x}), 1),
+            "hard": (lambda s=s_hard, x=x: s.run(["score"], {"signals": x}), 1),
+            "soft": (lambda s=s_soft, x=x: s.run(["score"], {"signals": x}), 1),
+            "soft_old": (lambda s=s_old, x=x: s.run(["score"], {"signals": x}), 1),
+            "er": (lambda x=x: er.score(x), 1),
         }, args.repeats)
         p50 = {k: float(np.median(v)) for k, v in t.items()}
         rows.append((typ, len(doc["ensemble"]["rules"] or []), len(compiled.graph.node),
