@@ -146,3 +146,26 @@ def test_a_capped_cnf_or_an_unknown_predicate_is_a_clear_error() -> None:
     bad = {"if": [], "then": [{"predicate": "Nope", "temporal": [], "negated": False}]}
     with pytest.raises(ValueError, match="Nope"):
         compile_rules({**doc, "ensemble": {**doc["ensemble"], "rules": [bad]}})
+
+
+def test_a_rule_the_graph_cannot_read_names_what_is_wrong() -> None:
+    """Three temporal operators, a member's θ that rules.json does not hold, a θ without a
+    value: each a ValueError naming the operators, the member or the θ."""
+    layer = PredicateLayer(POOL[:2], SIGNAL_NAMES, members=2)
+    doc = R.build_rules(ScoringLogicNetwork(layer, members=2, seed=0), _ckpt(POOL[:2]))
+
+    def with_rule(lit: dict, predicates: list | None = None) -> dict:
+        return {**doc, "predicates": predicates or doc["predicates"],
+                "ensemble": {**doc["ensemble"], "rules": [{"if": [], "then": [lit]}]}}
+
+    deep = {"predicate": POOL[0], "temporal": ["G", "F", "G"], "negated": False}
+    with pytest.raises(ValueError, match=r"temporal operators \['G', 'F', 'G'\]"):
+        compile_rules(with_rule(deep))
+    far = {"predicate": POOL[0], "temporal": ["G"], "negated": False, "member": 7}
+    with pytest.raises(ValueError, match="InDrivable.margin' has 2 values, a literal reads "
+                                         "member 7's"):
+        compile_rules(with_rule(far))
+    plain = {"predicate": POOL[0], "temporal": ["G"], "negated": False}
+    no_theta = [{**p, "thetas": []} if p["name"] == POOL[0] else p for p in doc["predicates"]]
+    with pytest.raises(ValueError, match="predicate θ 'InDrivable.margin' has no value"):
+        compile_rules(with_rule(plain, no_theta))
