@@ -6,9 +6,10 @@ rules) and the predicate catalogue, not from the network:
 * only the predicates the rules read, each computed once per θ it is read with (one θ set with
   shared θ; an ensemble's ``P@mK`` atoms add member K's), by the deployed scorer's predicate
   graph (`export.onnx._PredicateGraph`) over a layer of just those predicates;
-* each distinct temporal literal once: the inner G / F as a suffix min / max in ⌈log₂ T⌉
-  doubling steps (ONNX has no CumMin / CumMax), the outer one as a ReduceMin / ReduceMax
-  over the window (t = 0), a bare predicate as its t = 0 value;
+* each distinct temporal literal once, at t = 0 and without a scan: G and G G a ReduceMin
+  over the window, F and F F a ReduceMax, G F and F G the value at the window's last step
+  (exact on a finite window: the suffix max falls and the suffix min rises with t), a bare
+  predicate its value at t = 0;
 * every rule "c₁ ∧ … → a₁ ∨ …" as its clause's max over signed literals (padded to one width
   with a repeat of its first literal: max is idempotent), the score as the min over rules.
 
@@ -90,17 +91,6 @@ class _RulesGraph(Nodes):
         self.steps = steps
         self._build(rows, position, n_pred, list(sets), list(names), rules, signals)
 
-    def _scan(self, y: str, kind: str) -> str:
-        """Prefix min / max along the last axis of [R, N, T'] (the suffix G / F in natural
-        time): min(y, y shifted by s) for s = 1, 2, 4, … with ±inf padding."""
-        pad = self.const(np.inf if kind == "Min" else -np.inf)
-        s = 1
-        while s < self.steps:
-            head = self.op("Slice", y, self.ints([0]), self.ints([self.steps - s]), self.ints([2]))
-            y = self.op(kind, y, self.op("Pad", head, self.ints([0, 0, s, 0, 0, 0]), pad))
-            s *= 2
-        return y
-
     def _build(self, rows: str, position: np.ndarray, n_pred: int, sets: list,
                names: list[str], rules: Sequence[Mapping[str, Any]], signals: str) -> None:
         from onnx import TensorProto, helper
@@ -127,28 +117,23 @@ class _RulesGraph(Nodes):
                 return src
             return self.op("Gather", src, self.ints(idx), axis=0)
 
-        # sources [*, N, T']: the base rows, and each inner G / F scan of the rows needing it
-        sources: dict[str | None, tuple[str, dict[int, int], int | None]] = {
-            None: (base, {r: r for r, _ in atoms}, len(sets) * n_pred)}
-        for inner, kind in (("G", "Min"), ("F", "Max")):
-            need = sorted({r for r, ops in atoms if len(ops) == 2 and ops[1] == inner})
-            if need:
-                sources[inner] = (self._scan(gather(base, need, None), kind),
-                                  {r: i for i, r in enumerate(need)}, len(need))
-        # atom values at t = 0, [a, N] per (inner, outer) group: the outer G / F a reduce over
-        # the window, a bare predicate its value at t = 0
+        # atom values at t = 0, [a, N] per kind. On a finite window two operators collapse
+        # exactly (min and max are exact): G G = G and F F = F; G F p = min over t of the
+        # suffix max, which falls with t, so its value at the last step, p(T − 1); F G p
+        # likewise (the suffix min rises with t). No scan is needed.
+        kinds = {(): "now", ("G",): "min", ("F",): "max", ("G", "G"): "min",
+                 ("F", "F"): "max", ("G", "F"): "last", ("F", "G"): "last"}
         parts, atom_at = [], {}
-        for inner in sources:
-            for outer, kind in (("G", "ReduceMin"), ("F", "ReduceMax"), (None, None)):
-                chosen = [a for a in atoms if (a[1][0] if a[1] else None) == outer
-                          and (a[1][1] if len(a[1]) == 2 else None) == inner]
-                if not chosen:
-                    continue
-                src, at, n_src = sources[inner]
-                g = gather(src, [at[r] for r, _ in chosen], n_src)  # [a, N, T']
-                parts.append(self.op(kind, g, self.ints([2]), keepdims=0) if kind else
-                             self.op("Gather", g, self.ints(steps - 1), axis=2))
-                atom_at.update({a: len(atom_at) + i for i, a in enumerate(chosen)})
+        for kind in ("min", "max", "now", "last"):
+            chosen = [a for a in atoms if kinds[a[1]] == kind]
+            if not chosen:
+                continue
+            g = gather(base, [r for r, _ in chosen], len(sets) * n_pred)  # [a, N, T']
+            parts.append(
+                self.op("ReduceMin", g, self.ints([2]), keepdims=0) if kind == "min" else
+                self.op("ReduceMax", g, self.ints([2]), keepdims=0) if kind == "max" else
+                self.op("Gather", g, self.ints(steps - 1 if kind == "now" else 0), axis=2))
+            atom_at.update({a: len(atom_at) + i for i, a in enumerate(chosen)})
         n_atoms = len(atom_at)
         width = max((len(_literals(r)) for r in rules), default=0)
         if any(not _literals(r) for r in rules):  # "⊤ → ⊥": −inf for every candidate

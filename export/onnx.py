@@ -92,7 +92,7 @@ class _PredicateGraph(_Nodes):
         s = (self.op("Slice", signals, ints([-1]), ints([-(2**63)]), ints([1]), ints([-1]))
              if self.reverse else signals)
         s = self.op("Reshape", s, ints([-1, len(L.signal_names)]))
-        s = self.op("Transpose", s, perm=[1, 0])  # [S, N·T'], time reversed
+        s = self.op("Transpose", s, perm=[1, 0])  # [S, N·T'], time reversed if self.reverse
         if len(L.abs_channels):  # rows S…: |channel| where a term reads |s|
             s = self.op("Concat", s, self.op("Abs", self.op(
                 "Gather", s, ints(L.abs_channels.numpy()), axis=0)), axis=0)
@@ -435,7 +435,6 @@ class _SharedLogicGraph(_LogicGraph):
                 key = (int(self.position[q]), int(ops[0][k, q]), int(ops[1][k, q]))
                 if live[k, q]:
                     gather[k, q] = row_of[key]
-        self.paths = len(paths)
         self._clauses(m, rows, gather)
 
 

@@ -120,6 +120,7 @@ def compile_and_check(doc: dict, model_dir: Path, val: np.ndarray | None, seed: 
     formula = {"op": "and", "args": [rules_mod.rule_formula(r)
                                      for r in doc["ensemble"]["rules"]]}
     worst_pred = 0.0
+    cols = [catalogue.index(n) for n in names]
     for x in inputs:
         score, preds = sess.run(["score", "predicates"], {"signals": x})
         if not np.array_equal(lean.run(["score"], {"signals": x})[0], score):
@@ -133,7 +134,6 @@ def compile_and_check(doc: dict, model_dir: Path, val: np.ndarray | None, seed: 
                                f"{float(np.nanmax(np.abs(score - want))):.2e}")
         deployed = full.run(["predicates"], {"signals": x})[0]  # [N, M, T, P]
         for k, m in enumerate(sets):
-            cols = [catalogue.index(n) for n in names]
             diff = np.abs(preds[:, k] - deployed[:, m or 0][..., cols])
             worst_pred = max(worst_pred, float(diff.max()))
     if worst_pred > PARITY_TOL:

@@ -219,7 +219,8 @@ def fix_norm_signs_(model: ScoringLogicNetwork, norms: torch.Tensor | None) -> N
 
 def norm_indices(names: list[str], norms: list[str]) -> torch.Tensor | None:
     """Indices of ``norms`` among ``names`` (the model's predicates); None when there are none."""
-    idx = [i for i, n in enumerate(names) if n in set(norms)]
+    wanted = set(norms)
+    idx = [i for i, n in enumerate(names) if n in wanted]
     return torch.tensor(idx, dtype=torch.long) if idx else None
 
 
