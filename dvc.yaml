@@ -136,6 +136,7 @@ stages:
         - features/predicates/terms.py
         - features/tensors.py
         - training/auroc.py
+        - training/calibrate.py
         - training/checkpoint.py
         - training/pooling.py
         - training/sln.py

@@ -128,6 +128,9 @@ training:
   min_confidence: 0.99         # prune rules the train windows break more often (docs/method.md §4)
   prune_windows: 512           # train windows sampled for each pruning
   prune_every: 4               # steps between prunings
+  calibrate: [KeepsPace]       # norms whose θ go to the tightest the train demonstrations keep (docs/method.md §4)
+  calibrate_tolerance: 0.01    # share of train windows the calibration may lose (as min_confidence's 1 %)
+  calibrate_windows: 2000      # train windows sampled for it
   shared_theta: true           # one θ per predicate for all members (docs/method.md §3)
   seed: 0
   device: auto                 # auto | cpu | cuda

@@ -30,6 +30,7 @@ from features.catalogue import SIGNAL_NAMES
 from features.predicates import predicate_names
 from features.predicates.layer import PredicateLayer
 from training.auroc import auroc
+from training.calibrate import calibrate_norms_, sample_windows
 from training.checkpoint import save_checkpoint
 from training.pooling import pooling_reason, read_type_windows
 from training.sln import ScoringLogicNetwork
@@ -404,8 +405,13 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
         prop = model.propositional
         final["pruned_fraction"] = (float(prop.pruned[:, prop.or_only].float().mean())
                                     if bool(prop.or_only.any()) else 0.0)
+    calibration: list[dict] = []
+    if t.calibrate:  # the listed norms' θ at the tightest the train demonstrations keep
+        sample = sample_windows(data.train, t.calibrate_windows, t.seed + 2)
+        calibration = calibrate_norms_(model, sample, t.calibrate, t.calibrate_tolerance)
+        final |= evaluate(model, data, steps, seed=t.seed + best["epoch"])
     return {"model": model, "history": history, "best_epoch": best["epoch"],
-            "loss_epoch": loss_epoch, "final": final}
+            "loss_epoch": loss_epoch, "final": final, "calibration": calibration}
 
 
 def evaluate(model: ScoringLogicNetwork, data: Data, steps: int, seed: int) -> dict:
@@ -528,6 +534,8 @@ def run(
         "gates": t.gates,
         "min_support": t.min_support,
         "min_confidence": t.min_confidence,
+        "calibrate": ",".join(t.calibrate),
+        "calibrate_tolerance": t.calibrate_tolerance,
         "prune_every": t.prune_every,
         "prune_windows": t.prune_windows,
         "stop": t.stop,
@@ -595,6 +603,7 @@ def run(
             "pooled": pooling_reason(cfg, data_dir, scenario_type),
             "train_seconds": time.perf_counter() - t0,
             "windows_per_s": float(np.median([h["windows_per_s"] for h in history])),
+            "calibration": result["calibration"],
         }
         # the full record beside the model; DVC's metrics keep the figures compared across runs
         write_json(models_dir / scenario_type / "train_report.json", metrics)
