@@ -181,12 +181,12 @@ class TrainingConfig(_Section):
         "re-decided every epoch; 0: none (needs aggregate_ops: and)", ge=0, le=1
     )
     prune_windows: int = _f("train windows sampled for each pruning", ge=1)
+    prune_every: int = _f("steps between prunings (within each epoch, from its first)", ge=1)
     calibrate: list[str] = _f(
         "norms whose θ are moved, after training, to the tightest value that keeps the soft "
         "ensemble's acceptance of the train windows within calibrate_tolerance ([]: none)")
     calibrate_tolerance: float = _f("share of train windows calibration may lose", ge=0, lt=1)
     calibrate_windows: int = _f("train windows sampled for calibration", ge=1)
-    prune_every: int = _f("steps between prunings (within each epoch, from its first)", ge=1)
     shared_theta: bool = _f("one θ per predicate shared by all members of a type (else one "
                             "θ set per member)")
     seed: int = _f("seed of the members' init and the shuffling")
