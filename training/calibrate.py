@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import logging
 
-import numpy as np
 import torch
 
 logger = logging.getLogger(__name__)
@@ -50,11 +49,11 @@ def tight_direction(layer, i: int, windows: torch.Tensor) -> int:
     t0 = float(theta[..., i].reshape(-1)[0])
     lo, hi = float(layer.theta_lo[i]), float(layer.theta_hi[i])
     step = 0.05 * (hi - lo)
-    pred = next(k for k, n in enumerate(layer.names) if layer.theta_names[i].split(".")[0] == n)
+    pred = layer.names.index(layer.theta_specs[i][0].name)
     vals = []
     for v in (max(lo, t0 - step), min(hi, t0 + step)):
-        _set_theta(layer, i, v)
-        vals.append(float(layer(windows)[..., pred].sum()))
+        _set_theta(layer, i, v)  # every member's row: member 0's values are all members'
+        vals.append(float(layer.predicate_major(windows, first_member=True)[0, pred].sum()))
     _set_theta(layer, i, t0)
     if vals[0] == vals[1]:
         return 0
@@ -75,7 +74,8 @@ def calibrate_norms_(
     layer = model.predicates
     wanted = set(names)
     moving = [(i, full, tight_direction(layer, i, windows))
-              for i, full in enumerate(layer.theta_names) if full.split(".")[0] in wanted]
+              for i, full in enumerate(layer.theta_names)
+              if layer.theta_specs[i][0].name in wanted]
     moving = [(i, full, d) for i, full, d in moving if d != 0]
     base = _accept(model, windows)
     # each θ alone may lose its share of the tolerance, so all together lose at most all of it
@@ -108,10 +108,3 @@ def calibrate_norms_(
         out[-1] |= {"accept_before": base, "accept_after": _accept(model, windows)}
     return out
 
-
-def sample_windows(windows: torch.Tensor, cap: int, seed: int) -> torch.Tensor:
-    """A seeded subset of at most ``cap`` windows (all of them when there are fewer)."""
-    if len(windows) <= cap:
-        return windows
-    keep = np.sort(np.random.default_rng(seed).choice(len(windows), cap, replace=False))
-    return windows[torch.from_numpy(keep).to(windows.device)]

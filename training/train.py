@@ -30,7 +30,7 @@ from features.catalogue import SIGNAL_NAMES
 from features.predicates import predicate_names
 from features.predicates.layer import PredicateLayer
 from training.auroc import auroc
-from training.calibrate import calibrate_norms_, sample_windows
+from training.calibrate import calibrate_norms_
 from training.checkpoint import save_checkpoint
 from training.pooling import pooling_reason, read_type_windows
 from training.sln import ScoringLogicNetwork
@@ -122,6 +122,14 @@ def trivial_members(
     return (crisp > 0).all(dim=1).cpu().numpy()
 
 
+def seeded_subset(n: int, cap: int | None, seed: int) -> np.ndarray | None:
+    """Sorted indices of a seeded subset of ``cap`` of ``n`` windows; None when all are kept
+    (the train cap and the calibration sample draw alike)."""
+    if cap is None or n <= cap:
+        return None
+    return np.sort(np.random.default_rng(seed).choice(n, cap, replace=False))
+
+
 @dataclass
 class Data:
     train: torch.Tensor  # [W, T, S]
@@ -143,9 +151,9 @@ def load_data(
     if len(train) == 0:
         raise ValueError(f"{data_dir}: no train windows of scenario type {scenario_type!r}")
     cap = cfg.training.max_train_windows
-    if cap is not None and len(train) > cap:
-        keep = np.random.default_rng(cfg.training.seed).choice(len(train), cap, replace=False)
-        train = train[np.sort(keep)]
+    keep = seeded_subset(len(train), cap, cfg.training.seed)
+    if keep is not None:
+        train = train[keep]
     neg = np.zeros((0,) + train.shape[1:], np.float32)
     if (
         negatives_dir is not None
@@ -399,16 +407,18 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
             break
     model.load_state_dict(best["state"])
     final = {**history[best["epoch"]]}
-    if prunes:  # the figures of the model as saved: pruned on all train windows
+    if prunes:  # pruned on all train windows
         prune_unsupported(model, data.train, t.min_support, t.min_confidence)
-        final |= evaluate(model, data, steps, seed=t.seed + best["epoch"])
         prop = model.propositional
         final["pruned_fraction"] = (float(prop.pruned[:, prop.or_only].float().mean())
                                     if bool(prop.or_only.any()) else 0.0)
     calibration: list[dict] = []
     if t.calibrate:  # the listed norms' θ at the tightest the train demonstrations keep
-        sample = sample_windows(data.train, t.calibrate_windows, t.seed + 2)
+        keep = seeded_subset(len(data.train), t.calibrate_windows, t.seed + 2)
+        sample = (data.train if keep is None
+                  else data.train[torch.from_numpy(keep).to(data.train.device)])
         calibration = calibrate_norms_(model, sample, t.calibrate, t.calibrate_tolerance)
+    if prunes or t.calibrate:  # the figures of the model as saved
         final |= evaluate(model, data, steps, seed=t.seed + best["epoch"])
     return {"model": model, "history": history, "best_epoch": best["epoch"],
             "loss_epoch": loss_epoch, "final": final, "calibration": calibration}

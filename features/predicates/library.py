@@ -157,7 +157,9 @@ ACTIONS: tuple[Predicate, ...] = (
     # efficiency: demonstrations keep pace where the road lets them, crawling plans do not
     # (issue 22 item 8): speed ≥ θ·limit, unless the road ahead asks for less (a lead, a
     # red light or stop sign, a VRU or an object in the path, a sharp bend, the route's end
-    # within PACE_FREE_M), the exemptions the demonstrations slow down for. An unknown limit
+    # within PACE_FREE_M), the exemptions the demonstrations slow down for, or the ego is
+    # gaining pace (accel ≥ 0.3 m/s²: after a turn, a stop or a pull-away the demonstrations
+    # are below the pace while they accelerate back to it). An unknown limit
     # reads as the 30 m/s cap: the pace is then taken against REFERENCE_LIMIT_MPS (weight 2:
     # w·limit near 30 m/s stays within float32 parity of the ONNX graph's a·s + c). k 0.3 /
     # (m/s): graded over the few m/s between the proposals' speeds, so among plans that keep
@@ -174,14 +176,16 @@ ACTIONS: tuple[Predicate, ...] = (
               [le("vru_in_path", const=PACE_FREE_M, weight=0.1)],
               [le("static_in_path", const=PACE_FREE_M, weight=0.1)],
               [ge("lane_curvature_ahead", const=0.04, weight=50.0)],
-              [le("route_end_ahead", const=PACE_FREE_M, weight=0.1)]),
+              [le("route_end_ahead", const=PACE_FREE_M, weight=0.1)],
+              [ge("accel_lon", const=0.3, weight=3.0)]),
        [th("fraction", 0.5, 0.2, 0.9, "× speed limit")],
-       {**_FREE_ROAD, "speed": 8.0, "speed_limit": 13.0},
-       {**_FREE_ROAD, "speed": 2.0, "speed_limit": 13.0},
+       {**_FREE_ROAD, "speed": 8.0, "speed_limit": 13.0, "accel_lon": 0.0},
+       {**_FREE_ROAD, "speed": 2.0, "speed_limit": 13.0, "accel_lon": 0.0},
        "Speed is at least θ × the lane's speed limit (the pace the demonstrations keep), "
        "unless within 40 m ahead there is a lead vehicle, a stop line with a red light or a "
        "stop sign, a pedestrian, bicycle or object in the path, or the route's end, or the "
-       "lanes ahead bend sharply (curvature ≥ 0.04 /m); where the limit is unknown (the "
+       "lanes ahead bend sharply (curvature ≥ 0.04 /m), or the ego accelerates (≥ 0.3 m/s²) "
+       "back towards the pace; where the limit is unknown (the "
        "channel's 30 m/s cap), θ × 13.4 m/s (30 mph, urban)."),
 )
 

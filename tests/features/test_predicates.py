@@ -125,7 +125,7 @@ def test_documented_examples_have_the_right_sign(pred: P.Predicate) -> None:
 
 _FREE = {"lead_gap": 100.0, "stop_line_ahead": 100.0, "light_red": 0.0, "stop_sign_ahead": 0.0,
          "vru_in_path": 100.0, "static_in_path": 100.0, "lane_curvature_ahead": 0.0,
-         "route_end_ahead": 100.0}  # nothing ahead asks the ego to slow down
+         "route_end_ahead": 100.0, "accel_lon": 0.0}  # nothing asks the ego to slow down
 
 
 @settings(max_examples=60, deadline=None)
@@ -159,6 +159,16 @@ def test_keeps_pace_exempts_what_asks_the_ego_to_slow_down(speed: float, ahead: 
     gentle."""
     assert _value("KeepsPace", speed=speed, speed_limit=13.4, **{**_FREE, **ahead}) > 0
     assert _value("KeepsPace", speed=speed, speed_limit=13.4, **{**_FREE, **far}) < 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(speed=st.floats(0.0, 5.0, width=32), accel=st.floats(-3.0, 3.0, width=32))
+def test_keeps_pace_exempts_a_crawl_that_gains_pace(speed: float, accel: float) -> None:
+    """A crawl on a free road keeps pace while it accelerates by ≥ 0.3 m/s² (the
+    demonstrations after a turn, a stop or a pull-away), not while it holds or loses speed."""
+    v = _value("KeepsPace", speed=speed, speed_limit=13.4, **{**_FREE, "accel_lon": accel})
+    if abs(accel - 0.3) > 0.05:
+        assert (v > 0) == (accel > 0.3), (speed, accel, v)
 
 
 def test_known_answers() -> None:
