@@ -82,6 +82,16 @@ def _suffix_hard(x: Tensor, pick) -> Tensor:
     return y
 
 
+def _hard_paths(x: Tensor) -> Tensor:
+    """x [..., T] → [..., 9, B]: the crisp values of the 9 paths through two temporal layers
+    (index 3·op₁ + op₂; ops G, F, id; the last layer reduces the window, its id reads t = 0),
+    without a scan. A suffix min is non-decreasing in t and a suffix max non-increasing, so
+    F∘G and G∘F read x at the last step, G∘G, id∘G, G∘id are min x, F∘F, id∘F, F∘id max x,
+    and id∘id is x at t = 0: the values the scans give, exactly (min / max only select)."""
+    lo, hi, first, last = x.amin(-1), x.amax(-1), x[..., 0], x[..., -1]
+    return torch.stack([lo, last, lo, last, hi, hi, lo, hi, first], -2)
+
+
 def suffix_soft_min_max(x: Tensor, h: float) -> tuple[Tensor, Tensor]:
     """(G, F) along the last axis together: soft-min and soft-max over t' ≥ t.
 
@@ -679,6 +689,8 @@ class ScoringLogicNetwork(nn.Module):
         (docs/method.md §3)."""
         h = self.hardness
         cur = x[:, None]  # [P, K = 1, B, T]
+        if len(self.temporal) == 2 and hard:  # crisp: 4 distinct values, no scan (`_hard_paths`)
+            return torch.einsum("mpk,pkb->mpb", self.temporal_selection(True), _hard_paths(x))
         if len(self.temporal) == 2 and not hard and torch.is_grad_enabled():
             g, f = _SuffixGF.apply(cur, h)
             opts = torch.cat([g, f, cur], 1)  # [P, 3, B, T]: layer 1's G, F, identity

@@ -289,6 +289,32 @@ def test_the_shared_input_path_is_the_per_member_network(seed: int, layers: int)
         assert torch.allclose(g0, g1, atol=1e-6, rtol=1e-4), key
 
 
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 9))
+def test_the_crisp_shared_paths_equal_the_scans_exactly(seed: int, steps: int) -> None:
+    """Crisp atoms of the shared-input path (min, max, first and last values, no scan) are
+    bit-for-bit the per-member layers' suffix scans, for every choice of temporal gates."""
+    from features.catalogue import SIGNAL_NAMES
+    from features.predicates.layer import PredicateLayer
+
+    names = ["SafeTTC", "Comfortable", "KeepsPace", "LeadClose", "EgoSlow"]
+    nets = []
+    for shared in (False, True):
+        layer = PredicateLayer(names, SIGNAL_NAMES, members=6)
+        nets.append(ScoringLogicNetwork(layer, members=6, temporal_layers=2, seed=seed,
+                                        pairs="driving", aggregate_ops="and", gates="straight",
+                                        shared_inputs=shared))
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for layer in nets[0].temporal:  # every (G, F, id) choice, some members alike
+            layer.gate.copy_(torch.randn(layer.gate.shape, generator=gen) * 3)
+    nets[1].load_state_dict(nets[0].state_dict())
+    x = torch.randn(4, steps, len(SIGNAL_NAMES), generator=gen) * 5
+    with torch.no_grad():
+        a, b = nets[0].atoms(x, hard=True), nets[1].atoms(x, hard=True)
+    assert torch.equal(a, b)
+
+
 @pytest.mark.parametrize(("gates", "layers"), [("soft", 2), ("straight", 3)])
 def test_shared_inputs_need_straight_gates_and_two_layers(gates: str, layers: int) -> None:
     with pytest.raises(ValueError, match="straight"):
