@@ -129,6 +129,7 @@ stages:
         - data/predicates
         - data/negatives
         - common/atomic.py
+        - common/sampling.py
         - features/catalogue.py
         - features/predicates/__init__.py
         - features/predicates/layer.py
@@ -350,6 +351,7 @@ stages:
       - common/fpmath.py
       - common/fpnumpy.py
       - common/pool.py
+      - common/sampling.py
       - etl/nuplan/db.py
       - etl/nuplan/gpkg.py
       - etl/nuplan/log.py

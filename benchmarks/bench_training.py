@@ -121,13 +121,15 @@ def step_time(model: nn.Module, opt, x: torch.Tensor, steps: int, sln: bool
 def driving_step_time(p: int, x: torch.Tensor, steps: int, prune: bool, shared: bool) -> float:
     """Seconds per step of the configured method (params.yaml's `training`: driving pairs,
     straight gates, shared θ, ∧ and temporal biases): `training.train.train_step`, with
-    ``prune`` its pruning every `prune_every` steps on `prune_windows` windows, amortised.
-    ``shared``: the shared-input network (predicates and temporal options once for all
-    members); else the per-member layers (the method's path before it)."""
+    ``prune`` its pruning (`training.train.Pruning`, as training runs it) every `prune_every`
+    steps on `prune_windows` windows, amortised. ``shared``: the shared-input network
+    (predicates and temporal options once for all members, the pruning on the steps' own
+    windows); else the per-member layers (the method's path before it: each pruning computes
+    the predicates of a fresh draw)."""
     from pathlib import Path
 
     from common.config import load_config
-    from training.train import build_model, prune_unsupported, train_step
+    from training.train import Pruning, build_model, train_step
 
     cfg = load_config(Path(__file__).resolve().parents[1] / "params.yaml")
     t = cfg.training
@@ -136,12 +138,15 @@ def driving_step_time(p: int, x: torch.Tensor, steps: int, prune: bool, shared: 
     model.shared_inputs = shared
     opt = torch.optim.Adam(model.parameters(), lr=t.lr)
     pool = torch.randn(t.prune_windows, T, NUM_SIGNALS, generator=torch.Generator().manual_seed(1))
+    pruning = Pruning(model, pool, t, torch.Generator().manual_seed(2))
 
     def one(i: int) -> None:
         if prune and i % t.prune_every == 0:
-            prune_unsupported(model, pool, t.min_support, t.min_confidence)
+            pruning()
         train_step(model, opt, x, t)
 
+    if prune:
+        pruning()  # a run's first pruning (the ring's start), once per training
     one(1)
     t0 = time.perf_counter()
     for i in range(steps):

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from common.config import FloraConfig
+from common.sampling import seeded_draw
 from evaluation.metrics.definitions import (
     LEAST_MIN_TTC_S,
     MAX_ABS_LAT_ACCEL_MPS2,
@@ -39,7 +40,7 @@ from evaluation.metrics.definitions import (
     MIN_LON_ACCEL_MPS2,
 )
 from evaluation.report import _Doc, _fmt, _iv
-from evaluation.windows import CAP, STOPPED_MPS, human_values, load, sample
+from evaluation.windows import CAP, STOPPED_MPS, human_values, load
 from evaluation.windows import dataset_of as _dataset
 from features.catalogue import SIGNAL_INDEX
 
@@ -211,7 +212,7 @@ def evaluate_group(scorer, windows, negatives, *, available: int, seed: int, exp
                         for v in values if (lab == v).any()}
     rejected = np.flatnonzero(pos <= 0)
     if explain and len(rejected):
-        chosen = rejected[sample(len(rejected), explain, seed + 2)]
+        chosen = rejected[seeded_draw(len(rejected), explain, seed + 2)]
         out["violations"] = top_violations(scorer, x[chosen])
         out["explained"] = int(len(chosen))
     return out

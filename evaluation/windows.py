@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common.sampling import seeded_draw
 from features.catalogue import SIGNAL_INDEX, SIGNALS
 
 CAP = {s.name: s.cap for s in SIGNALS}
@@ -35,13 +36,6 @@ def human_values(signals: np.ndarray) -> dict[str, np.ndarray]:
             "SpeedLimit.tolerance": ch("speed_over_limit")[known],
             "SafeTTC.ttc": ttc[ttc < CAP["ttc"]],
             "Stop.speed": slowest[slowest < STOPPED_MPS]}
-
-
-def sample(n: int, cap: int, seed: int) -> np.ndarray:
-    """Indices of at most ``cap`` of ``n`` windows: a seeded uniform draw, in window order."""
-    if n <= cap:
-        return np.arange(n)
-    return np.sort(np.random.default_rng(seed).choice(n, cap, replace=False))
 
 
 def dataset_of(root: Path, typ: str):
@@ -76,6 +70,6 @@ def load(root: Path, typ: str, split: str | None, cap: int, seed: int,
         return None
     meta = meta.sort([c for c in ("window_id", "perturbation") if c in names])
     available = len(meta)
-    meta = meta[sample(available, cap, seed)]
+    meta = meta[seeded_draw(available, cap, seed)]
     col = dataset.take(pa.array(meta["_row"].to_numpy()), columns=["signals"])["signals"]
     return col.combine_chunks().to_numpy_ndarray(), meta.drop("_row"), available

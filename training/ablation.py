@@ -13,13 +13,13 @@ logged to MLflow with ``stage=ablation``.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from common.atomic import write_json, write_text
 from common.config import FloraConfig
 from training.train import load_data, select_device, train
 
@@ -27,6 +27,11 @@ ALPHAS = (0.0, 1e-7, 1e-6, 1e-5, 1e-4)
 BETAS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 ALPHA_AT, BETA_AT = 1e-5, 1e-3
 PAPER_LR = 1e-4  # the learning rate the paper's α/β values go with
+# the paper's Table IV as printed (following, 10 runs, lr 1e−4): epochs to converge, trivial share
+PAPER_TABLE_IV = {
+    "α": {0.0: (11, 1.0), 1e-7: (13, 0.9), 1e-6: (24, 0.4), 1e-5: (37, 0.0), 1e-4: (99, 0.0)},
+    "β": {0.0: (11, 1.0), 1e-5: (12, 1.0), 1e-4: (27, 0.5), 1e-3: (37, 0.0), 1e-2: (131, 0.0)},
+}
 
 
 def grid() -> list[tuple[str, float, float]]:
@@ -125,8 +130,8 @@ def run(
         )
     bar.close()
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / f"ablation_{scenario_type}.json").write_text(json.dumps(rows, indent=2) + "\n")
-    (out_dir / f"ablation_{scenario_type}.md").write_text(markdown(rows, scenario_type, cfg) + "\n")
+    write_json(out_dir / f"ablation_{scenario_type}.json", rows)
+    write_text(out_dir / f"ablation_{scenario_type}.md", markdown(rows, scenario_type, cfg) + "\n")
     return rows
 
 
@@ -136,22 +141,27 @@ def markdown(rows: list[dict], scenario_type: str, cfg: FloraConfig) -> str:
         f"# Regularisation ablation — {scenario_type}",
         "",
         f"lr {t.lr:g}, h {t.hardness:g}, {t.members} members, aggregation {t.aggregation}, "
-        f"≤ {t.max_train_windows} train windows, ≤ {t.max_epochs} epochs (patience {t.patience}); "
+        f"{'all' if t.max_train_windows is None else f'≤ {t.max_train_windows}'} train "
+        f"windows, ≤ {t.max_epochs} epochs (patience {t.patience}), pairs {t.pairs}, "
+        f"aggregation ops {t.aggregate_ops}, gates {t.gates}; "
         "mean ± std over seeds. Trivial = the member's crisp formula held on every random "
         "predicate input (≈ ⊤). All figures at the best-val-loss epoch (the paper's protocol). "
-        "α, β: the paper's values (for its lr 1e−4); used: what this run stepped with.",
+        "α, β: the paper's values (for its lr 1e−4); used: what this run stepped with. "
+        "Paper: its Table IV (following, 10 runs, lr 1e−4) at the same α, β.",
         "",
-        "| varied | α | β | α used | β used | epochs to converge | trivial fraction | val score "
-        "| AUROC | fidelity |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| varied | α | β | α used | β used | epochs to converge | paper | trivial fraction "
+        "| paper | val score | AUROC | fidelity |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         m, s = r["mean"], r["std"]
+        value = r["alpha"] if r["varied"] == "α" else r["beta"]
+        conv, triv = PAPER_TABLE_IV.get(r["varied"], {}).get(value, ("–", "–"))
         lines.append(
             f"| {r['varied']} | {r['alpha']:g} | {r['beta']:g} | "
             f"{r.get('alpha_used', r['alpha']):g} | {r.get('beta_used', r['beta']):g} | "
-            f"{m['epochs_to_converge']:.1f} ± {s['epochs_to_converge']:.1f} | "
-            f"{m['trivial_fraction']:.2f} ± {s['trivial_fraction']:.2f} | "
+            f"{m['epochs_to_converge']:.1f} ± {s['epochs_to_converge']:.1f} | {conv} | "
+            f"{m['trivial_fraction']:.2f} ± {s['trivial_fraction']:.2f} | {triv} | "
             f"{m['val_score']:.3f} | {m['auroc']:.3f} | {m['fidelity']:.3f} |"
         )
     return "\n".join(lines)

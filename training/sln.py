@@ -17,6 +17,7 @@ Gates are softmax selections over learnable logits; negations are ``tanh(w)·x``
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 from torch import Tensor, nn
@@ -636,6 +637,9 @@ class ScoringLogicNetwork(nn.Module):
         # every member reads member 0's θ (`training.shared_theta`), so the predicates and
         # each temporal option (G, F, identity per layer) are computed once (`_shared_atoms`)
         self.shared_inputs = bool(shared_inputs)
+        # training's pruning (`training.train.Pruning`): handed each soft training batch's
+        # crisp path values [P, 9, B], already computed from the forward's predicates
+        self.path_sink: Callable[[Tensor], None] | None = None
         self.crisp_off = float(crisp_off)  # hard mode: `PropositionalLayer.switched_off`
         self.crisp_and = float(crisp_and)  # hard mode: `PropositionalLayer.reads_and`
         self.temporal = nn.ModuleList(
@@ -687,11 +691,13 @@ class ScoringLogicNetwork(nn.Module):
         select one path, so the forward equals the per-member layers'). The gates' gradient
         is the selected path's cotangent times each alternative path's value
         (docs/method.md §3)."""
+        if len(self.temporal) == 2 and hard:  # crisp: 4 distinct values, no scan (`_hard_paths`)
+            return self.atoms_from_paths(_hard_paths(x))
         h = self.hardness
         cur = x[:, None]  # [P, K = 1, B, T]
-        if len(self.temporal) == 2 and hard:  # crisp: 4 distinct values, no scan (`_hard_paths`)
-            return torch.einsum("mpk,pkb->mpb", self.temporal_selection(True), _hard_paths(x))
         if len(self.temporal) == 2 and not hard and torch.is_grad_enabled():
+            if self.path_sink is not None:
+                self.path_sink(_hard_paths(x.detach()))
             g, f = _SuffixGF.apply(cur, h)
             opts = torch.cat([g, f, cur], 1)  # [P, 3, B, T]: layer 1's G, F, identity
             g, f = _ReduceGF.apply(opts, h)
@@ -716,6 +722,19 @@ class ScoringLogicNetwork(nn.Module):
                     g, f = suffix_soft_min_max(cur, h)
                 cur = torch.stack([g, f, cur], 2).flatten(1, 2)  # [P, 3K, B, T]
         return torch.einsum("mpk,pkb->mpb", self.temporal_selection(hard), cur)
+
+    def crisp_paths(self, signals: Tensor) -> Tensor:
+        """Shared inputs with two temporal layers: signals [B, T, S] → the crisp value of
+        every path through the temporal layers [P, 9, B] (`_hard_paths`), which
+        `atoms_from_paths` turns into any gate setting's crisp atoms."""
+        if not (self.shared_inputs and len(self.temporal) == 2):
+            raise ValueError("crisp_paths needs shared inputs and 2 temporal layers")
+        return _hard_paths(self.predicates.predicate_major(signals, first_member=True)[0])
+
+    def atoms_from_paths(self, paths: Tensor) -> Tensor:
+        """Crisp path values [P, 9, B] → the crisp atoms [M, P, B] of the members' current
+        temporal gates (each member reads its argmax path)."""
+        return torch.einsum("mpk,pkb->mpb", self.temporal_selection(True), paths)
 
     def _clauses(self, x: Tensor, hard: bool) -> Tensor:
         """Atoms [M, P, B] → member scores [M, B] (propositional layer, aggregation)."""

@@ -26,6 +26,7 @@ import torch
 
 from common.atomic import write_json
 from common.config import FloraConfig, TrainingConfig
+from common.sampling import seeded_draw
 from features.catalogue import SIGNAL_NAMES
 from features.predicates import predicate_names
 from features.predicates.layer import PredicateLayer
@@ -122,14 +123,6 @@ def trivial_members(
     return (crisp > 0).all(dim=1).cpu().numpy()
 
 
-def seeded_subset(n: int, cap: int | None, seed: int) -> np.ndarray | None:
-    """Sorted indices of a seeded subset of ``cap`` of ``n`` windows; None when all are kept
-    (the train cap and the calibration sample draw alike)."""
-    if cap is None or n <= cap:
-        return None
-    return np.sort(np.random.default_rng(seed).choice(n, cap, replace=False))
-
-
 @dataclass
 class Data:
     train: torch.Tensor  # [W, T, S]
@@ -151,8 +144,8 @@ def load_data(
     if len(train) == 0:
         raise ValueError(f"{data_dir}: no train windows of scenario type {scenario_type!r}")
     cap = cfg.training.max_train_windows
-    keep = seeded_subset(len(train), cap, cfg.training.seed)
-    if keep is not None:
+    keep = seeded_draw(len(train), cap, cfg.training.seed)
+    if len(keep) < len(train):
         train = train[keep]
     neg = np.zeros((0,) + train.shape[1:], np.float32)
     if (
@@ -255,8 +248,8 @@ def temporal_bias_(model: ScoringLogicNetwork, beta: float, w_max: float) -> Non
 
 @torch.no_grad()
 def prune_unsupported(
-    model: ScoringLogicNetwork, windows: torch.Tensor, min_support: float,
-    min_confidence: float = 0.0, batch: int = 256,
+    model: ScoringLogicNetwork, windows: torch.Tensor | None, min_support: float,
+    min_confidence: float = 0.0, batch: int = 256, atoms: torch.Tensor | None = None,
 ) -> dict[str, torch.Tensor]:
     """Read as ⊤ (prune) every pair whose crisp rule the demonstrations ``windows`` do not
     back: an action–condition rule "c → a" whose condition holds (its crisp condition literal
@@ -264,20 +257,25 @@ def prune_unsupported(
     training towns lack, and rejects every plan where that condition occurs), and any pair
     that holds on fewer than ``min_confidence`` of them (a rule the demonstrations break is
     not theirs). Recomputed from the unpruned values, so a pair can come back. A member
-    keeps at least its most confident pair. Returns support and confidence [M, C] (support
-    NaN for action–action pairs)."""
+    keeps at least its most confident pair. ``atoms``: the windows' crisp atoms [M, P, N]
+    where the caller has them (`Pruning`; ``windows`` is then unused). Returns support and
+    confidence [M, C] (support NaN for action–action pairs)."""
     prop = model.propositional
     if model.aggregate_ops != "and":
         raise ValueError("training.min_support / min_confidence need training.aggregate_ops: "
                          "and (a pruned pair is ⊤, which only an ∧ drops)")
+    if atoms is not None and model.crisp_off != 0:
+        raise ValueError("prune_unsupported(atoms=...) reads the atoms' signs: crisp_off 0 only")
     sign = torch.sign(prop.neg[..., 1])  # [M, C]: the second literal's crisp sign
     holds = torch.zeros_like(sign)
     sat = torch.zeros_like(sign)
     kept = prop.pruned.clone()
     prop.pruned.zero_()
+    n = atoms.shape[-1] if atoms is not None else len(windows)
+    chunks = ([atoms] if atoms is not None else
+              (model.atoms(windows[i : i + batch], hard=True) for i in range(0, n, batch)))
     try:
-        for i in range(0, len(windows), batch):
-            x = model.atoms(windows[i : i + batch], hard=True)  # [M, P, B]
+        for x in chunks:  # [M, P, B]
             if model.crisp_off == 0:  # no switched-off literal: counts from the atoms' signs
                 h, c = _pair_counts(prop, x, model.crisp_and)
                 holds += h
@@ -290,7 +288,7 @@ def prune_unsupported(
     except BaseException:
         prop.pruned.copy_(kept)
         raise
-    n = max(len(windows), 1)
+    n = max(n, 1)
     support, confidence = holds / n, sat / n
     support = torch.where(prop.or_only[None], support, torch.full_like(support, float("nan")))
     pruned = (prop.or_only[None] & (support < min_support)) | (confidence < min_confidence)
@@ -303,27 +301,83 @@ def prune_unsupported(
 def _pair_counts(prop, x: torch.Tensor, and_at: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Crisp atoms x [M, P, B] → per pair [M, C]: the windows where its second literal is
     negative, and where its clause is true (what `prune_unsupported` counts), from one Gram
-    matrix of the atoms' sign indicators instead of the [M, B, C] pair values. A literal
-    s·x is > 0 where x > 0 (s = 1) or x < 0 (s = −1), never (s = 0); an ∨ clause is true
-    unless both literals are ≤ 0, an ∧ clause where both are > 0."""
+    matrix of the indicators x > 0, x < 0 and 1 instead of the [M, B, C] pair values. A
+    literal s·x is > 0 where x > 0 (s = 1) or x < 0 (s = −1), never (s = 0), and ≤ 0 on
+    the complement; an indicator is a Gram row z or its complement 1 − z, so the count of
+    two is a sum of Gram entries. An ∨ clause is true unless both literals are ≤ 0, an ∧
+    clause where both are > 0."""
     m, p, b = x.shape
     ones = torch.ones(m, 1, b, dtype=x.dtype, device=x.device)
-    z = torch.cat([(x > 0).to(x.dtype), (x < 0).to(x.dtype), (x <= 0).to(x.dtype),
-                   (x >= 0).to(x.dtype), ones, torch.zeros_like(ones)], 1)  # [M, 4P + 2, B]
-    gram = z @ z.transpose(1, 2)  # [M, 4P + 2, 4P + 2]: windows where both indicators hold
+    z = torch.cat([(x > 0).to(x.dtype), (x < 0).to(x.dtype), ones], 1)  # [M, 2P + 1, B]
+    gram = z @ z.transpose(1, 2)  # [M, 2P + 1, 2P + 1]: windows where both indicators hold
+    one = 2 * p
     s = torch.sign(prop.neg).long()  # [M, C, 2]
     idx = torch.stack([prop.j, prop.k])[None].expand(m, -1, -1).transpose(1, 2)  # [M, C, 2]
-    one, zero = 4 * p, 4 * p + 1
-    gt = torch.where(s > 0, idx, torch.where(s < 0, idx + p, zero))  # literal > 0
-    le = torch.where(s > 0, idx + 2 * p, torch.where(s < 0, idx + 3 * p, one))  # literal ≤ 0
-    row = torch.arange(m, device=x.device)[:, None]
-    both_gt = gram[row, gt[..., 0], gt[..., 1]]
-    both_le = gram[row, le[..., 0], le[..., 1]]
+    r = torch.where(s > 0, idx, torch.where(s < 0, idx + p, one))  # the row of "literal > 0"
+    never = (s == 0).to(x.dtype)  # a zero literal: "> 0" is the complement of row 1
+    w = 2 * p + 1
+    base = torch.arange(m, device=x.device)[:, None] * (w * w)  # gram[m, a, b] by torch.take
+    at = lambda a, b2: torch.take(gram, base + a * w + b2)  # noqa: E731  (a plain gather)
+
+    def count(c: torch.Tensor) -> torch.Tensor:  # both indicators c + (1 − 2c)·z, [M, C]
+        r1, r2, c1, c2 = r[..., 0], r[..., 1], c[..., 0], c[..., 1]
+        g12, g1, g2 = at(r1, r2), at(one, r1), at(one, r2)
+        return (c1 * c2 * b + c1 * (1 - 2 * c2) * g2 + c2 * (1 - 2 * c1) * g1
+                + (1 - 2 * c1) * (1 - 2 * c2) * g12)
+
+    both_gt, both_le = count(never), count(1 - never)
     sat = torch.where(prop.reads_and(and_at), both_gt, b - both_le)
-    neg_b = torch.where(s[..., 1] > 0, idx[..., 1] + p, torch.where(s[..., 1] < 0, idx[..., 1],
-                                                                    zero))  # literal < 0
-    holds = gram[row, neg_b, one]
+    # the second literal < 0: s = 1 reads x < 0, s = −1 x > 0, s = 0 never
+    r2 = torch.where(s[..., 1] > 0, idx[..., 1] + p, torch.where(s[..., 1] < 0, idx[..., 1], one))
+    c2 = never[..., 1]
+    holds = c2 * b + (1 - 2 * c2) * at(one, r2)
     return holds, sat
+
+
+class Pruning:
+    """`prune_unsupported` during training, every `prune_every` steps and after each epoch,
+    on `prune_windows` train windows. Where the members share their inputs (the default),
+    the windows are the ones the last steps trained on: each step's forward hands its crisp
+    path values to a ring of that many windows (the model's `path_sink`), so a pruning
+    computes no predicates (docs/tuning.md, "Pruning on the steps' own windows"). The ring's
+    values are those of θ when each batch was seen, at most `prune_windows` / `batch_size`
+    steps old; the saved model is pruned afresh on all train windows. The ring starts as a
+    seeded draw of train windows; without shared inputs every pruning draws a fresh one."""
+
+    def __init__(self, model: ScoringLogicNetwork, windows: torch.Tensor, t: TrainingConfig,
+                 gen: torch.Generator) -> None:
+        self.model, self.windows, self.t, self.gen = model, windows, t, gen
+        self.reuse = model.shared_inputs and len(model.temporal) == 2
+        self.ring: torch.Tensor | None = None  # [P, 9, N]
+        self.pos = 0
+
+    def _draw(self) -> torch.Tensor:
+        sample = torch.randperm(len(self.windows), generator=self.gen)[:self.t.prune_windows]
+        return self.windows[sample.to(self.windows.device)]
+
+    def __call__(self) -> None:
+        t, model = self.t, self.model
+        if not self.reuse:
+            prune_unsupported(model, self._draw(), t.min_support, t.min_confidence)
+            return
+        if self.ring is None:
+            with torch.no_grad():
+                self.ring = model.crisp_paths(self._draw())
+            model.path_sink = self.record
+        with torch.no_grad():
+            atoms = model.atoms_from_paths(self.ring)
+        prune_unsupported(model, None, t.min_support, t.min_confidence, atoms=atoms)
+
+    def record(self, paths: torch.Tensor) -> None:
+        """One batch's crisp path values [P, 9, B] in place of the ring's oldest."""
+        ring = self.ring
+        n, b = ring.shape[-1], min(paths.shape[-1], ring.shape[-1])
+        idx = (self.pos + torch.arange(b, device=ring.device)) % n
+        ring[..., idx] = paths[..., -b:].to(ring.dtype)
+        self.pos = (self.pos + b) % n
+
+    def close(self) -> None:
+        self.model.path_sink = None
 
 
 def train_step(model: ScoringLogicNetwork, opt: torch.optim.Optimizer, batch: torch.Tensor,
@@ -364,47 +418,46 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
     n = len(data.train)
     passes = max(1, math.ceil(t.min_epoch_windows / n))  # small types: several passes an epoch
     prunes = t.min_support > 0 or t.min_confidence > 0
-
-    def prune_sampled() -> None:  # on `prune_windows` train windows, drawn from the run's stream
-        sample = torch.randperm(n, generator=gen)[:t.prune_windows].to(device)
-        prune_unsupported(model, data.train[sample], t.min_support, t.min_confidence)
-
-    for epoch in range(t.max_epochs):
-        model.train()
-        t0 = time.perf_counter()
-        order = torch.cat([torch.randperm(n, generator=gen) for _ in range(passes)]).to(device)
-        losses = []
-        for step, i in enumerate(range(0, len(order), t.batch_size)):
-            # train the pairs the demonstrations back (step 0 of a later epoch: the previous
-            # epoch's closing pruning holds)
-            if prunes and step % t.prune_every == 0 and (step or epoch == 0):
+    prune_sampled = Pruning(model, data.train, t, gen)
+    try:
+        for epoch in range(t.max_epochs):
+            model.train()
+            t0 = time.perf_counter()
+            order = torch.cat([torch.randperm(n, generator=gen) for _ in range(passes)]).to(device)
+            losses = []
+            for step, i in enumerate(range(0, len(order), t.batch_size)):
+                # train the pairs the demonstrations back (step 0 of a later epoch: the previous
+                # epoch's closing pruning holds)
+                if prunes and step % t.prune_every == 0 and (step or epoch == 0):
+                    prune_sampled()
+                losses.append(train_step(model, opt, data.train[order[i : i + t.batch_size]], t,
+                                         norms))
+            seconds = time.perf_counter() - t0
+            if prunes:  # the epoch's model as it would be saved: pruned after its last step
                 prune_sampled()
-            losses.append(train_step(model, opt, data.train[order[i : i + t.batch_size]], t,
-                                     norms))
-        seconds = time.perf_counter() - t0
-        if prunes:  # the epoch's model as it would be saved: pruned after its last step
-            prune_sampled()
-        row = {"epoch": epoch, "train_loss": float(np.mean(losses)),
-               "train_score": -float(np.mean(losses)),
-               **evaluate(model, data, steps, seed=t.seed + epoch),
-               "windows_per_s": len(order) / seconds}
-        val_loss = row["val_loss"]
-        history.append(row)
-        if on_epoch is not None:
-            on_epoch(row)
-        key = _selection_key(row, t.select, epoch, t.select_accept)
-        if best["state"] is None or _better(key, best["key"]):
-            state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
-            best = {"key": key, "epoch": epoch, "state": state}
-            stale = 0
-        else:
-            stale += 1
-        if val_loss < best_loss - 1e-6:
-            best_loss, loss_epoch = val_loss, epoch
-        if t.stop == "val_loss":  # the paper's early stop, whatever the selection
-            stale = epoch - loss_epoch
-        if stale >= t.patience:
-            break
+            row = {"epoch": epoch, "train_loss": float(np.mean(losses)),
+                   "train_score": -float(np.mean(losses)),
+                   **evaluate(model, data, steps, seed=t.seed + epoch),
+                   "windows_per_s": len(order) / seconds}
+            val_loss = row["val_loss"]
+            history.append(row)
+            if on_epoch is not None:
+                on_epoch(row)
+            key = _selection_key(row, t.select, epoch, t.select_accept)
+            if best["state"] is None or _better(key, best["key"]):
+                state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+                best = {"key": key, "epoch": epoch, "state": state}
+                stale = 0
+            else:
+                stale += 1
+            if val_loss < best_loss - 1e-6:
+                best_loss, loss_epoch = val_loss, epoch
+            if t.stop == "val_loss":  # the paper's early stop, whatever the selection
+                stale = epoch - loss_epoch
+            if stale >= t.patience:
+                break
+    finally:  # the ring is training state, not the model's
+        prune_sampled.close()
     model.load_state_dict(best["state"])
     final = {**history[best["epoch"]]}
     if prunes:  # pruned on all train windows
@@ -414,8 +467,8 @@ def train(cfg: FloraConfig, data: Data, device: torch.device, on_epoch=None) -> 
                                     if bool(prop.or_only.any()) else 0.0)
     calibration: list[dict] = []
     if t.calibrate:  # the listed norms' θ at the tightest the train demonstrations keep
-        keep = seeded_subset(len(data.train), t.calibrate_windows, t.seed + 2)
-        sample = (data.train if keep is None
+        keep = seeded_draw(len(data.train), t.calibrate_windows, t.seed + 2)
+        sample = (data.train if len(keep) == len(data.train)
                   else data.train[torch.from_numpy(keep).to(data.train.device)])
         calibration = calibrate_norms_(model, sample, t.calibrate, t.calibrate_tolerance)
     if prunes or t.calibrate:  # the figures of the model as saved

@@ -214,6 +214,7 @@ stages:
       - common/fpmath.py
       - common/fpnumpy.py
       - common/pool.py
+      - common/sampling.py
       - etl/nuplan/db.py
       - etl/nuplan/gpkg.py
       - etl/nuplan/log.py

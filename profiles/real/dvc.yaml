@@ -152,6 +152,7 @@ stages:
         - data/real/predicates
         - data/real/negatives
         - common/atomic.py
+        - common/sampling.py
         - features/catalogue.py
         - features/predicates/__init__.py
         - features/predicates/layer.py
@@ -368,6 +369,7 @@ stages:
       - common/fpmath.py
       - common/fpnumpy.py
       - common/pool.py
+      - common/sampling.py
       - etl/nuplan/db.py
       - etl/nuplan/gpkg.py
       - etl/nuplan/log.py
@@ -480,6 +482,7 @@ stages:
       - common/fpmath.py
       - common/fpnumpy.py
       - common/pool.py
+      - common/sampling.py
       - etl/nuplan/db.py
       - etl/nuplan/gpkg.py
       - etl/nuplan/log.py

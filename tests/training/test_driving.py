@@ -184,6 +184,46 @@ def test_pruning_keeps_the_rules_the_demonstrations_test_and_hold() -> None:
         prune_unsupported(net, x, 0.05)
 
 
+def test_pruning_on_the_steps_own_windows_is_a_fresh_pruning_of_them() -> None:
+    """`Pruning` reads the crisp paths the training forwards handed it: after two batches its
+    ring holds exactly their windows, and (θ unchanged) it prunes as `prune_unsupported` does
+    on those windows afresh; an evaluation (no grad) records nothing."""
+    from types import SimpleNamespace
+
+    from features.catalogue import SIGNAL_NAMES
+    from features.predicates.layer import PredicateLayer
+    from training.train import Pruning, prune_unsupported
+
+    names = ["SafeTTC", "Comfortable", "Stop", "LeadClose", "TrafficLightRed", "AtStopLine"]
+    layer = PredicateLayer(names, SIGNAL_NAMES, members=3, jitter=0.0, seed=0)
+    net = ScoringLogicNetwork(layer, members=3, pairs="driving", aggregate_ops="and",
+                              gates="straight", shared_inputs=True, seed=4)
+    gen = torch.Generator().manual_seed(0)
+    scale = torch.tensor([3.0] * len(SIGNAL_NAMES))
+    pool, b1, b2 = (torch.randn(n, 12, len(SIGNAL_NAMES), generator=gen) * scale
+                    for n in (8, 4, 4))
+    t = SimpleNamespace(prune_windows=8, min_support=0.2, min_confidence=0.6)
+    pruning = Pruning(net, pool, t, torch.Generator().manual_seed(1))
+    pruning()  # the ring starts as a draw of the pool
+    assert net.path_sink is not None
+    for b in (b1, b2):
+        net(b)  # a training forward: grad enabled, soft
+    with torch.no_grad():
+        net(pool)  # evaluation: not recorded
+    seen = torch.cat([b1, b2])
+    fresh = net.crisp_paths(seen)
+    assert torch.equal(pruning.ring, fresh)  # 8 slots, 8 windows: the ring wrapped exactly
+    pruning()
+    reused = net.propositional.pruned.clone()
+    stats = prune_unsupported(net, seen, t.min_support, t.min_confidence)
+    assert torch.equal(reused, net.propositional.pruned)
+    assert 0 < int(reused.sum()) < reused.numel()  # the case decides something
+    assert torch.equal(net.atoms_from_paths(fresh), net.atoms(seen, hard=True))
+    assert stats["confidence"].shape == reused.shape
+    pruning.close()
+    assert net.path_sink is None
+
+
 def test_shared_theta_keeps_one_theta_per_predicate() -> None:
     from common.config import load_config
     from features.catalogue import SIGNAL_NAMES

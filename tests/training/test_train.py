@@ -259,6 +259,7 @@ def test_ablation_scales_the_papers_grid_to_our_lr_and_writes_the_table(
     assert all(len(r["runs"]) == 2 and 1 <= r["mean"]["epochs_to_converge"] <= 3 for r in rows)
     table = (tmp_path / "ablation_stopping.md").read_text()
     assert "| α used | β used |" in table and table.count("\n| α |") == 2
+    assert "| 11 |" in table and "| 37 |" in table  # the paper's Table IV beside (α 0, 1e−5)
     assert json.loads((tmp_path / "ablation_stopping.json").read_text())[1]["alpha"] == 1e-5
 
 
