@@ -224,6 +224,19 @@ def test_pruning_on_the_steps_own_windows_is_a_fresh_pruning_of_them() -> None:
     assert net.path_sink is None
 
 
+def test_pruning_from_atoms_refuses_what_the_sign_counts_cannot_read() -> None:
+    """`prune_unsupported(atoms=...)` counts from the atoms' signs, which a switched-off literal
+    (crisp_off > 0) changes; `crisp_paths` needs the shared two-layer inputs."""
+    from training.train import prune_unsupported
+
+    net = _driving(1, gates="soft")
+    net.crisp_off = 0.2
+    with pytest.raises(ValueError, match=r"atoms=\.\.\.\) reads the atoms' signs: crisp_off 0"):
+        prune_unsupported(net, None, 0.05, 0.9, atoms=torch.zeros(3, 6, 4))
+    with pytest.raises(ValueError, match="crisp_paths needs shared inputs and 2 temporal layers"):
+        net.crisp_paths(torch.zeros(4, 5, 6))
+
+
 def test_shared_theta_keeps_one_theta_per_predicate() -> None:
     from common.config import load_config
     from features.catalogue import SIGNAL_NAMES
